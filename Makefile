@@ -1,0 +1,45 @@
+# gyrostab: every target bootstraps the project's own virtual environment first.
+PYTHON  ?= python3
+VENV    ?= .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed-stamp
+BUILD   ?= build
+JOBS    ?= 2
+
+.PHONY: all demo test verilog report bench clean distclean venv
+
+all: demo
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+## demo: the user-visible outputs so far (Verilog of every block, resource report)
+demo: verilog report
+	@echo "demo outputs: $(BUILD)/verilog/ $(BUILD)/report/resources.md"
+
+## test: the whole test suite
+test: $(STAMP)
+	$(BIN)/python -m pytest -n $(JOBS) -q
+
+## verilog: Verilog of every registered block under build/verilog/
+verilog: $(STAMP)
+	$(BIN)/gyrostab verilog --out $(BUILD)/verilog
+
+## report: Yosys synth_xilinx -family xc3s resource report under build/report/
+report: $(STAMP)
+	$(BIN)/gyrostab report --out $(BUILD)/report
+
+## bench: throughput benchmarks (model operations per second)
+bench: $(STAMP)
+	$(BIN)/gyrostab bench
+
+clean:
+	rm -rf $(BUILD) .pytest_cache
+
+distclean: clean
+	rm -rf $(VENV) *.egg-info

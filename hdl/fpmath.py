@@ -1,0 +1,529 @@
+"""The custom floating-point units of the attitude engine ("Calculating Attitude", Table 3).
+
+The paper carries the direction cosine matrix in a float with a 6-bit exponent and an 18-bit
+mantissa and runs the matrix product on shared, sequential float hardware because a float
+adder is "prohibitively large" (Table 3: 421 slices against 27 for a 25-bit fixed-point add).
+This module holds those units, parameterised by a :class:`~hdl.formats.FloatFormat`:
+
+* :class:`FloatAdd`, ``architecture="parallel"`` (the paper's: barrel alignment, add, leading-zero
+  normalisation, a 3-stage pipeline) or ``"iterative"`` (minimal area: one shift per cycle,
+  variable latency; the 150 000-cycle frame at 50 MHz and 333 Hz leaves ample time);
+* :class:`FloatMul`, one cycle, which at the default format uses exactly one MULT18X18;
+* :class:`FixedToFloat` and :class:`FloatToFixed`, converting signed fixed point (the rates in,
+  the angles out) with the format's rounding, saturating.
+
+Handshake (uniform across units)
+--------------------------------
+Every unit has a sink ``i`` and a source ``o``, both :func:`amaranth.lib.stream.Signature`
+streams with ``valid``/``ready``. An operation starts on the cycle its operands transfer
+(``i.valid & i.ready``) and its result is offered on ``o`` until it transfers. The
+*latency* is the number of clock edges from the input transfer to the first cycle on which the
+result is valid: :attr:`FloatAdd.latency` etc. The pipelined units accept one operation per
+cycle and stall as a whole while their output is held; the iterative adder accepts a new
+operation once its result has left. Results carry the flags ``overflow`` (saturated to the
+largest magnitude) and ``underflow`` (a non-zero result flushed to zero), so a caller can count
+or react to them; :class:`FloatToFixed` has ``saturated``.
+"""
+
+from amaranth.hdl import Module, Signal, Const, Mux, Cat, signed, unsigned
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+from amaranth.utils import bits_for
+
+from .formats import FloatFormat, FixedFormat, ROUNDING_MODES
+
+
+__all__ = [
+    "FloatFormat", "FixedFormat", "ROUNDING_MODES",
+    "operands_layout", "result_layout",
+    "FloatAdd", "FloatMul", "FixedToFloat", "FloatToFixed",
+    "ADD_ARCHITECTURES",
+]
+
+
+#: Architectures of :class:`FloatAdd`.
+ADD_ARCHITECTURES = ("parallel", "iterative")
+
+
+def _check_fmt(fmt, name="fmt"):
+    if not isinstance(fmt, FloatFormat):
+        raise TypeError(f"{name} must be a FloatFormat, not {fmt!r}")
+
+
+def _check_fixed(fixed, name="fixed"):
+    if not isinstance(fixed, FixedFormat):
+        raise TypeError(f"{name} must be a FixedFormat, not {fixed!r}")
+
+
+def operands_layout(fmt):
+    """Payload of a two-operand unit: ``a``, ``b`` and ``sub`` (compute ``a - b``; adder only)."""
+    return data.StructLayout({"a": fmt.layout, "b": fmt.layout, "sub": 1})
+
+
+def result_layout(fmt):
+    """Payload of a float result with its status flags."""
+    return data.StructLayout({"value": fmt.layout, "overflow": 1, "underflow": 1})
+
+
+def _any(value):
+    """``value.any()``, and 0 for an empty slice."""
+    return value.any() if len(value) else Const(0)
+
+
+def _unpack(word):
+    """Sign, exponent field and significand (hidden one made explicit; 0 for a zero, whatever
+    its fraction field holds)."""
+    return word.sign, word.exp, Mux(word.exp.any(), Cat(word.frac, 1), 0)
+
+
+def _round_pack(m, fmt, result, *, sign, exp, mant, guard, sticky, zero):
+    """Drive ``result`` (a :func:`result_layout` view) from a normalised intermediate.
+
+    The value is ``mant.guard sticky * 2**(exp - bias - (man_bits - 1))``: ``mant`` has
+    ``man_bits`` bits with its top bit set unless ``zero``, ``guard`` is the first bit below
+    it and ``sticky`` the OR of all further bits. ``exp`` is a signed biased exponent wide
+    enough to hold under- and overflowed values. ``sign`` must already be the sign wanted for
+    a zero result when ``zero``.
+    """
+    p = fmt.man_bits
+    if fmt.rounding == "nearest_even":
+        inc = guard & (sticky | mant[0])
+    else:
+        inc = Const(0)
+    rounded = Signal(p + 1)
+    exp_r = Signal(signed(len(exp) + 1))
+    m.d.comb += [
+        rounded.eq(mant + inc),
+        exp_r.eq(exp + rounded[p]),     # a carry out leaves 10...0: fraction 0, exponent + 1
+    ]
+    overflow = ~zero & (exp_r > fmt.max_exp)
+    underflow = ~zero & (exp_r < 1)
+    flush = zero | underflow
+    m.d.comb += [
+        result.overflow.eq(overflow),
+        result.underflow.eq(underflow),
+        result.value.sign.eq(sign),
+        result.value.exp.eq(Mux(overflow, fmt.max_exp, Mux(flush, 0, exp_r))),
+        result.value.frac.eq(Mux(overflow, (1 << fmt.frac_bits) - 1,
+                                 Mux(flush, 0, rounded[:fmt.frac_bits]))),
+    ]
+
+
+def _leading_zeros(m, value):
+    """A signal counting the leading zeros of ``value`` (``len(value)`` when it is zero)."""
+    count = Signal(range(len(value) + 1))
+    expr = Const(len(value))
+    for i in range(len(value)):                  # the highest set bit wins: it comes last
+        expr = Mux(value[i], len(value) - 1 - i, expr)
+    m.d.comb += count.eq(expr)
+    return count
+
+
+def _pipeline(m, sink, source, latency):
+    """Valid/ready control of a ``latency``-stage pipeline that stalls as a whole.
+
+    Returns ``advance``: the stage registers must load only while it is asserted.
+    """
+    advance = Signal()
+    valid = [Signal(name=f"valid_{k}") for k in range(latency)]
+    m.d.comb += [
+        advance.eq(~source.valid | source.ready),
+        sink.ready.eq(advance),
+        source.valid.eq(valid[-1]),
+    ]
+    with m.If(advance):
+        m.d.sync += valid[0].eq(sink.valid)
+        m.d.sync += [valid[k].eq(valid[k - 1]) for k in range(1, latency)]
+    return advance
+
+
+class FloatAdd(wiring.Component):
+    """Float adder/subtractor, ``o = round(a + b)`` or ``round(a - b)`` when ``i.sub``.
+
+    ``"parallel"`` is the paper's adder: operands ordered by magnitude and the smaller aligned
+    by a barrel shifter (cycle 1), the significands added (cycle 2), the sum normalised by a
+    leading-zero count and shifter and rounded (cycle 3): latency 3, one operation per cycle.
+    ``"iterative"`` trades time for area: the smaller operand is aligned one bit per cycle, the
+    sum normalised one bit per cycle, and the rounding is folded into the output; latency
+    ``3 + min(d, man_bits + 3) + n`` for an exponent difference ``d`` and ``n`` normalising
+    shifts, at most :attr:`latency` ``= man_bits + 7``. Both keep three extra bits (guard,
+    round, sticky), which is enough for a correctly rounded sum.
+
+    Parameters
+    ----------
+    fmt : FloatFormat
+    architecture : str
+        ``"parallel"`` or ``"iterative"``.
+
+    Members
+    -------
+    i : ``In(stream.Signature(operands_layout(fmt)))``
+    o : ``Out(stream.Signature(result_layout(fmt)))``
+
+    Raises
+    ------
+    TypeError
+        If ``fmt`` is not a :class:`FloatFormat`.
+    ValueError
+        If ``architecture`` is not one of :data:`ADD_ARCHITECTURES`.
+    """
+    def __init__(self, fmt=FloatFormat(), architecture="parallel"):
+        _check_fmt(fmt)
+        if architecture not in ADD_ARCHITECTURES:
+            raise ValueError(
+                f"architecture must be one of {', '.join(map(repr, ADD_ARCHITECTURES))}, "
+                f"not {architecture!r}")
+        self._fmt = fmt
+        self._architecture = architecture
+        super().__init__({
+            "i": In(stream.Signature(operands_layout(fmt))),
+            "o": Out(stream.Signature(result_layout(fmt))),
+        })
+
+    @property
+    def fmt(self):
+        return self._fmt
+
+    @property
+    def architecture(self):
+        return self._architecture
+
+    @property
+    def latency(self):
+        """Clock edges from operand transfer to a valid result (worst case if iterative)."""
+        return 3 if self._architecture == "parallel" else self._fmt.man_bits + 7
+
+    @property
+    def pipelined(self):
+        """Whether a new operation can start every cycle."""
+        return self._architecture == "parallel"
+
+    def _order(self, m):
+        """Operands ordered by magnitude, ``|x| >= |y|``, and the effective operation."""
+        a, b = self.i.payload.a, self.i.payload.b
+        b_sign = b.sign ^ self.i.payload.sub
+        # Comparing {exp, frac} as an integer orders magnitudes (zeros have exp 0).
+        a_big = Cat(a.frac, a.exp) >= Cat(b.frac, b.exp)
+        x, y = Signal(self._fmt.layout), Signal(self._fmt.layout)
+        x_sign, y_sign = Signal(), Signal()
+        m.d.comb += [
+            x.eq(Mux(a_big, a, b)), x_sign.eq(Mux(a_big, a.sign, b_sign)),
+            y.eq(Mux(a_big, b, a)), y_sign.eq(Mux(a_big, b_sign, a.sign)),
+        ]
+        # An exact zero result is -0 only for (-0) + (-0) (IEEE 754).
+        zero_sign = a.sign & b_sign
+        return x, x_sign, y, y_sign, zero_sign
+
+    def elaborate(self, platform):
+        m = Module()
+        if self._architecture == "parallel":
+            self._elaborate_parallel(m)
+        else:
+            self._elaborate_iterative(m)
+        return m
+
+    def _elaborate_parallel(self, m):
+        fmt = self._fmt
+        p = fmt.man_bits
+        W = p + 3                       # significand, guard, round, sticky
+        advance = _pipeline(m, self.i, self.o, latency=3)
+        x, x_sign, y, y_sign, zero_sign = self._order(m)
+        _, x_exp, x_mant = _unpack(x)
+        _, y_exp, y_mant = _unpack(y)
+
+        # Stage 1: order, exponent difference (beyond W every bit of y is sticky).
+        s1_x, s1_y = Signal(p), Signal(p)
+        s1_exp = Signal(fmt.exp_bits)
+        s1_d = Signal(range(W + 1))
+        s1_sub, s1_sign, s1_zsign = Signal(), Signal(), Signal()
+        diff = x_exp - y_exp
+        # Stage 2: aligned sum; x >= y, so the difference is never negative.
+        s2_sum = Signal(W + 1)
+        s2_exp = Signal(fmt.exp_bits)
+        s2_sign, s2_zsign = Signal(), Signal()
+        # y * 2**W shifted by d; its top p + 2 bits are aligned with x's significand, guard and
+        # round bits, and everything below them ORs into the sticky bit.
+        y_wide = Cat(Const(0, W), s1_y) >> s1_d
+        y_al = Cat(_any(y_wide[:W - 2]), y_wide[W - 2:])
+        x_al = Cat(Const(0, 3), s1_x)
+        with m.If(advance):
+            m.d.sync += [
+                s1_x.eq(x_mant), s1_y.eq(y_mant), s1_exp.eq(x_exp),
+                s1_d.eq(Mux(diff > W, W, diff)),
+                s1_sub.eq(x_sign ^ y_sign), s1_sign.eq(x_sign), s1_zsign.eq(zero_sign),
+                s2_sum.eq(Mux(s1_sub, x_al - y_al, x_al + y_al)),
+                s2_exp.eq(s1_exp), s2_sign.eq(s1_sign), s2_zsign.eq(s1_zsign),
+            ]
+
+        # Stage 3: normalise, round, pack into the output register.
+        carry = s2_sum[W]
+        lz = _leading_zeros(m, s2_sum[:W])
+        shifted = Signal(W)
+        m.d.comb += shifted.eq(s2_sum[:W] << lz)
+        mant, guard, sticky = Signal(p), Signal(), Signal()
+        exp = Signal(signed(fmt.exp_bits + 2))
+        zero = ~s2_sum.any()
+        with m.If(carry):
+            m.d.comb += [
+                mant.eq(s2_sum[4:]), guard.eq(s2_sum[3]), sticky.eq(s2_sum[:3].any()),
+                exp.eq(s2_exp + 1),
+            ]
+        with m.Else():
+            m.d.comb += [
+                mant.eq(shifted[3:]), guard.eq(shifted[2]), sticky.eq(shifted[:2].any()),
+                exp.eq(s2_exp - lz),
+            ]
+        result = Signal(result_layout(fmt))
+        _round_pack(m, fmt, result, sign=Mux(zero, s2_zsign, s2_sign), exp=exp,
+                    mant=mant, guard=guard, sticky=sticky, zero=zero)
+        with m.If(advance):
+            m.d.sync += self.o.payload.eq(result)
+
+    def _elaborate_iterative(self, m):
+        fmt = self._fmt
+        p = fmt.man_bits
+        W = p + 3
+        x = Signal(W + 1)               # carry, significand, guard, round, sticky
+        y = Signal(W)
+        exp = Signal(signed(fmt.exp_bits + 2))
+        d = Signal(range(W + 1))
+        sub, sign, zsign = Signal(), Signal(), Signal()
+
+        x_in, x_sign, y_in, y_sign, zero_sign = self._order(m)
+        _, x_exp, x_mant = _unpack(x_in)
+        _, y_exp, y_mant = _unpack(y_in)
+        diff = x_exp - y_exp
+
+        with m.FSM():
+            with m.State("IDLE"):
+                m.d.comb += self.i.ready.eq(1)
+                with m.If(self.i.valid):
+                    m.d.sync += [
+                        x.eq(Cat(Const(0, 3), x_mant)), y.eq(Cat(Const(0, 3), y_mant)),
+                        exp.eq(x_exp),
+                        # A zero y needs no alignment; beyond W places all of y is sticky.
+                        d.eq(Mux(y_exp == 0, 0, Mux(diff > W, W, diff))),
+                        sub.eq(x_sign ^ y_sign), sign.eq(x_sign), zsign.eq(zero_sign),
+                    ]
+                    m.next = "ALIGN"
+            with m.State("ALIGN"):
+                with m.If(d != 0):
+                    m.d.sync += [y.eq(Cat(y[0] | y[1], y[2:])), d.eq(d - 1)]
+                with m.Else():
+                    m.d.sync += x.eq(Mux(sub, x - y, x + y))
+                    m.next = "NORMALISE"
+            with m.State("NORMALISE"):
+                with m.If(x[W]):
+                    m.d.sync += [x.eq(Cat(x[0] | x[1], x[2:])), exp.eq(exp + 1)]
+                    m.next = "DONE"
+                with m.Elif(~x[W - 1] & x.any()):
+                    m.d.sync += [x.eq(x << 1), exp.eq(exp - 1)]
+                with m.Else():
+                    m.next = "DONE"
+            with m.State("DONE"):
+                m.d.comb += self.o.valid.eq(1)
+                with m.If(self.o.ready):
+                    m.next = "IDLE"
+
+        zero = ~x.any()
+        _round_pack(m, fmt, self.o.payload, sign=Mux(zero, zsign, sign), exp=exp,
+                    mant=x[3:W], guard=x[2], sticky=x[1] | x[0], zero=zero)
+
+
+class FloatMul(wiring.Component):
+    """Float multiplier, ``o = round(a * b)``, latency 1, one operation per cycle.
+
+    The significand product is formed as
+    ``(2**f + a)(2**f + b) = 2**(2f) + 2**f (a + b) + a b`` for ``f = man_bits - 1`` fraction
+    bits: only the ``f x f`` product ``a b`` needs a multiplier, so at the default 18-bit
+    mantissa one MULT18X18 (a signed 18 x 18 block, i.e. 17 x 17 unsigned) suffices, as in the
+    paper's Table 3. The low ``f`` bits of ``a b`` only feed the sticky bit.
+
+    Parameters
+    ----------
+    fmt : FloatFormat
+
+    Members
+    -------
+    i : ``In(stream.Signature(operands_layout(fmt)))`` (``sub`` is ignored)
+    o : ``Out(stream.Signature(result_layout(fmt)))``
+    """
+    latency = 1
+    pipelined = True
+
+    def __init__(self, fmt=FloatFormat()):
+        _check_fmt(fmt)
+        self._fmt = fmt
+        super().__init__({
+            "i": In(stream.Signature(operands_layout(fmt))),
+            "o": Out(stream.Signature(result_layout(fmt))),
+        })
+
+    @property
+    def fmt(self):
+        return self._fmt
+
+    def elaborate(self, platform):
+        m = Module()
+        fmt = self._fmt
+        p, f = fmt.man_bits, fmt.frac_bits
+        advance = _pipeline(m, self.i, self.o, latency=1)
+        a, b = self.i.payload.a, self.i.payload.b
+
+        ab = Signal(2 * f)
+        high = Signal(p + 1)            # bits 2f .. f of the product, up to 2p - 1
+        m.d.comb += [
+            ab.eq(a.frac * b.frac),
+            high.eq((1 << f) + a.frac + b.frac + ab[f:]),
+        ]
+        product = Cat(ab[:f], high)     # 2p bits, in [2**(2f), 2**(2f + 2))
+        top = product[2 * p - 1]
+        mant, guard, sticky = Signal(p), Signal(), Signal()
+        with m.If(top):
+            m.d.comb += [mant.eq(product[p:]), guard.eq(product[p - 1]),
+                         sticky.eq(_any(product[:p - 1]))]
+        with m.Else():
+            m.d.comb += [mant.eq(product[p - 1:2 * p - 1]), guard.eq(product[p - 2]),
+                         sticky.eq(_any(product[:p - 2]))]
+        exp = Signal(signed(fmt.exp_bits + 2))
+        m.d.comb += exp.eq(a.exp + b.exp - fmt.bias + top)
+        sign = a.sign ^ b.sign
+        result = Signal(result_layout(fmt))
+        _round_pack(m, fmt, result, sign=sign, exp=exp, mant=mant, guard=guard,
+                    sticky=sticky, zero=(a.exp == 0) | (b.exp == 0))
+        with m.If(advance):
+            m.d.sync += self.o.payload.eq(result)
+        return m
+
+
+class FixedToFloat(wiring.Component):
+    """Converter from signed fixed point to float, rounding by ``fmt.rounding``; latency 1.
+
+    Parameters
+    ----------
+    fixed : FixedFormat
+        Format of the input.
+    fmt : FloatFormat
+        Format of the result; out-of-range values saturate or flush as the format defines.
+
+    Members
+    -------
+    i : ``In(stream.Signature(signed(fixed.width)))``
+    o : ``Out(stream.Signature(result_layout(fmt)))``
+    """
+    latency = 1
+    pipelined = True
+
+    def __init__(self, fixed, fmt=FloatFormat()):
+        _check_fixed(fixed)
+        _check_fmt(fmt)
+        self._fixed = fixed
+        self._fmt = fmt
+        super().__init__({
+            "i": In(stream.Signature(signed(fixed.width))),
+            "o": Out(stream.Signature(result_layout(fmt))),
+        })
+
+    @property
+    def fixed(self):
+        return self._fixed
+
+    @property
+    def fmt(self):
+        return self._fmt
+
+    def elaborate(self, platform):
+        m = Module()
+        fmt, fixed = self._fmt, self._fixed
+        p, n = fmt.man_bits, fixed.width
+        advance = _pipeline(m, self.i, self.o, latency=1)
+        v = self.i.payload
+        mag = Signal(n)                 # |v| <= 2**(n-1) fits n unsigned bits
+        m.d.comb += mag.eq(Mux(v < 0, -v, v))
+        lz = _leading_zeros(m, mag)
+        norm = Signal(max(n, p) + 2)    # leading one at the top, two bits below for rounding
+        m.d.comb += norm.eq((mag << lz) << (len(norm) - n))
+        exp = Signal(signed(max(bits_for(n + fmt.bias), fmt.exp_bits) + 2))
+        m.d.comb += exp.eq((n - 1 - fixed.frac_bits + fmt.bias) - lz)
+        top = len(norm)
+        result = Signal(result_layout(fmt))
+        _round_pack(m, fmt, result, sign=v < 0, exp=exp, mant=norm[top - p:],
+                    guard=norm[top - p - 1], sticky=_any(norm[:top - p - 1]),
+                    zero=mag == 0)
+        with m.If(advance):
+            m.d.sync += self.o.payload.eq(result)
+        return m
+
+
+class FloatToFixed(wiring.Component):
+    """Converter from float to signed fixed point, rounding by ``fmt.rounding``, saturating.
+
+    A magnitude beyond the fixed range gives the most positive or most negative word and
+    raises ``saturated`` with the result; latency 1.
+
+    Parameters
+    ----------
+    fmt : FloatFormat
+        Format of the input.
+    fixed : FixedFormat
+        Format of the result.
+
+    Members
+    -------
+    i : ``In(stream.Signature(fmt.layout))``
+    o : ``Out(stream.Signature(StructLayout({"value": signed(fixed.width), "saturated": 1})))``
+    """
+    latency = 1
+    pipelined = True
+
+    def __init__(self, fmt, fixed):
+        _check_fmt(fmt)
+        _check_fixed(fixed)
+        self._fmt = fmt
+        self._fixed = fixed
+        super().__init__({
+            "i": In(stream.Signature(fmt.layout)),
+            "o": Out(stream.Signature(data.StructLayout({
+                "value": signed(fixed.width), "saturated": 1}))),
+        })
+
+    @property
+    def fixed(self):
+        return self._fixed
+
+    @property
+    def fmt(self):
+        return self._fmt
+
+    def elaborate(self, platform):
+        m = Module()
+        fmt, fixed = self._fmt, self._fixed
+        p, n = fmt.man_bits, fixed.width
+        advance = _pipeline(m, self.i, self.o, latency=1)
+        sign, exp, mant = _unpack(self.i.payload)
+        # value * 2**frac_bits = mant * 2**s with s = exp - bias - (p-1) + frac_bits. The
+        # product mant << (s + p + 1) holds the integer part above p + 1 fraction places;
+        # below s = -(p+1) everything rounds to zero, above s = n - p everything saturates.
+        amount = Signal(signed(max(fmt.exp_bits, bits_for(n + p)) + 3))
+        m.d.comb += amount.eq(exp - fmt.bias + fixed.frac_bits + 2)
+        too_big = amount > n + 1
+        shift = Mux(amount < 0, 0, Mux(too_big, n + 1, amount[:bits_for(n + 1)]))
+        wide = Signal(p + 2 + n)
+        m.d.comb += wide.eq(mant << shift)
+        q = wide[p + 1:]                 # n + 1 bits of integer magnitude
+        guard, sticky = wide[p], _any(wide[:p])
+        if fmt.rounding == "nearest_even":
+            inc = guard & (sticky | q[0])
+        else:
+            inc = Const(0)
+        q_r = Signal(n + 2)
+        m.d.comb += q_r.eq(q + inc)
+        limit = Mux(sign, 1 << (n - 1), (1 << (n - 1)) - 1)
+        saturated = too_big | (q_r > limit)
+        mag = Mux(saturated, limit, q_r)
+        with m.If(advance):
+            m.d.sync += [
+                self.o.payload.value.eq(Mux(sign, -mag, mag)),
+                self.o.payload.saturated.eq(saturated),
+            ]
+        return m
