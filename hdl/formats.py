@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from amaranth.lib import data
 
 
-__all__ = ["FloatFormat", "FixedFormat", "ROUNDING_MODES"]
+__all__ = ["FloatFormat", "FixedFormat", "ROUNDING_MODES", "check_int", "check_rounding",
+           "check_float_format", "check_fixed_format"]
 
 
 #: Rounding modes, by name, of results and conversions.
@@ -38,14 +39,14 @@ _MAX_EXP_BITS = 10
 _MAX_FIXED_WIDTH = 62
 
 
-def _check_int(name, value, lo, hi):
+def check_int(name, value, lo, hi):
     if not isinstance(value, int) or isinstance(value, bool):
         raise TypeError(f"{name} must be an integer, not {value!r}")
     if not lo <= value <= hi:
         raise ValueError(f"{name} must be an integer between {lo} and {hi}, not {value}")
 
 
-def _check_rounding(rounding):
+def check_rounding(rounding):
     if rounding not in ROUNDING_MODES:
         raise ValueError(
             f"rounding must be one of {', '.join(map(repr, ROUNDING_MODES))}, not {rounding!r}")
@@ -78,9 +79,9 @@ class FloatFormat:
     rounding: str = "nearest_even"
 
     def __post_init__(self):
-        _check_int("exp_bits", self.exp_bits, 2, _MAX_EXP_BITS)
-        _check_int("man_bits", self.man_bits, 2, _MAX_MAN_BITS)
-        _check_rounding(self.rounding)
+        check_int("exp_bits", self.exp_bits, 2, _MAX_EXP_BITS)
+        check_int("man_bits", self.man_bits, 2, _MAX_MAN_BITS)
+        check_rounding(self.rounding)
 
     @property
     def frac_bits(self):
@@ -145,8 +146,8 @@ class FixedFormat:
     frac_bits: int
 
     def __post_init__(self):
-        _check_int("int_bits", self.int_bits, 1, _MAX_FIXED_WIDTH)
-        _check_int("frac_bits", self.frac_bits, 0, _MAX_FIXED_WIDTH)
+        check_int("int_bits", self.int_bits, 1, _MAX_FIXED_WIDTH)
+        check_int("frac_bits", self.frac_bits, 0, _MAX_FIXED_WIDTH)
         if self.width > _MAX_FIXED_WIDTH:
             raise ValueError(
                 f"int_bits + frac_bits must be at most {_MAX_FIXED_WIDTH}, not {self.width}")
@@ -167,3 +168,15 @@ class FixedFormat:
 
     def describe(self):
         return f"Q{self.int_bits}.{self.frac_bits}"
+
+
+def check_float_format(fmt, name="fmt"):
+    """Raise :exc:`TypeError` unless ``fmt`` is a :class:`FloatFormat`."""
+    if not isinstance(fmt, FloatFormat):
+        raise TypeError(f"{name} must be a FloatFormat, not {fmt!r}")
+
+
+def check_fixed_format(fixed, name="fixed"):
+    """Raise :exc:`TypeError` unless ``fixed`` is a :class:`FixedFormat`."""
+    if not isinstance(fixed, FixedFormat):
+        raise TypeError(f"{name} must be a FixedFormat, not {fixed!r}")

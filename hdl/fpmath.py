@@ -30,7 +30,9 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for
 
-from .formats import FloatFormat, FixedFormat, ROUNDING_MODES
+from .formats import (FloatFormat, FixedFormat, ROUNDING_MODES, check_float_format,
+                      check_fixed_format)
+from .pipeline import stall_pipeline
 
 
 __all__ = [
@@ -43,16 +45,6 @@ __all__ = [
 
 #: Architectures of :class:`FloatAdd`.
 ADD_ARCHITECTURES = ("parallel", "iterative")
-
-
-def _check_fmt(fmt, name="fmt"):
-    if not isinstance(fmt, FloatFormat):
-        raise TypeError(f"{name} must be a FloatFormat, not {fmt!r}")
-
-
-def _check_fixed(fixed, name="fixed"):
-    if not isinstance(fixed, FixedFormat):
-        raise TypeError(f"{name} must be a FixedFormat, not {fixed!r}")
 
 
 def operands_layout(fmt):
@@ -109,6 +101,18 @@ def _round_pack(m, fmt, result, *, sign, exp, mant, guard, sticky, zero):
     ]
 
 
+def _add_sub(m, x, y, sub):
+    """``x + y`` or, when ``sub``, ``x - y`` (assumed non-negative), on one carry chain."""
+    width = max(len(x), len(y)) + 1
+    y_ext = Signal(width)
+    result = Signal(width)
+    m.d.comb += [
+        y_ext.eq(y),
+        result.eq(x + (y_ext ^ sub.replicate(width)) + sub),
+    ]
+    return result
+
+
 def _leading_zeros(m, value):
     """A signal counting the leading zeros of ``value`` (``len(value)`` when it is zero)."""
     count = Signal(range(len(value) + 1))
@@ -117,24 +121,6 @@ def _leading_zeros(m, value):
         expr = Mux(value[i], len(value) - 1 - i, expr)
     m.d.comb += count.eq(expr)
     return count
-
-
-def _pipeline(m, sink, source, latency):
-    """Valid/ready control of a ``latency``-stage pipeline that stalls as a whole.
-
-    Returns ``advance``: the stage registers must load only while it is asserted.
-    """
-    advance = Signal()
-    valid = [Signal(name=f"valid_{k}") for k in range(latency)]
-    m.d.comb += [
-        advance.eq(~source.valid | source.ready),
-        sink.ready.eq(advance),
-        source.valid.eq(valid[-1]),
-    ]
-    with m.If(advance):
-        m.d.sync += valid[0].eq(sink.valid)
-        m.d.sync += [valid[k].eq(valid[k - 1]) for k in range(1, latency)]
-    return advance
 
 
 class FloatAdd(wiring.Component):
@@ -168,7 +154,7 @@ class FloatAdd(wiring.Component):
         If ``architecture`` is not one of :data:`ADD_ARCHITECTURES`.
     """
     def __init__(self, fmt=FloatFormat(), architecture="parallel"):
-        _check_fmt(fmt)
+        check_float_format(fmt)
         if architecture not in ADD_ARCHITECTURES:
             raise ValueError(
                 f"architecture must be one of {', '.join(map(repr, ADD_ARCHITECTURES))}, "
@@ -226,7 +212,7 @@ class FloatAdd(wiring.Component):
         fmt = self._fmt
         p = fmt.man_bits
         W = p + 3                       # significand, guard, round, sticky
-        advance = _pipeline(m, self.i, self.o, latency=3)
+        advance = stall_pipeline(m, self.i, self.o, latency=3)
         x, x_sign, y, y_sign, zero_sign = self._order(m)
         _, x_exp, x_mant = _unpack(x)
         _, y_exp, y_mant = _unpack(y)
@@ -251,7 +237,7 @@ class FloatAdd(wiring.Component):
                 s1_x.eq(x_mant), s1_y.eq(y_mant), s1_exp.eq(x_exp),
                 s1_d.eq(Mux(diff > W, W, diff)),
                 s1_sub.eq(x_sign ^ y_sign), s1_sign.eq(x_sign), s1_zsign.eq(zero_sign),
-                s2_sum.eq(Mux(s1_sub, x_al - y_al, x_al + y_al)),
+                s2_sum.eq(_add_sub(m, x_al, y_al, s1_sub)),
                 s2_exp.eq(s1_exp), s2_sign.eq(s1_sign), s2_zsign.eq(s1_zsign),
             ]
 
@@ -310,14 +296,17 @@ class FloatAdd(wiring.Component):
                 with m.If(d != 0):
                     m.d.sync += [y.eq(Cat(y[0] | y[1], y[2:])), d.eq(d - 1)]
                 with m.Else():
-                    m.d.sync += x.eq(Mux(sub, x - y, x + y))
+                    m.d.sync += x.eq(_add_sub(m, x, y, sub))
                     m.next = "NORMALISE"
             with m.State("NORMALISE"):
+                shift_left = ~x[W] & ~x[W - 1] & x.any()
+                with m.If(x[W] | shift_left):
+                    m.d.sync += exp.eq(exp + Mux(x[W], 1, -1))
                 with m.If(x[W]):
-                    m.d.sync += [x.eq(Cat(x[0] | x[1], x[2:])), exp.eq(exp + 1)]
+                    m.d.sync += x.eq(Cat(x[0] | x[1], x[2:]))
                     m.next = "DONE"
-                with m.Elif(~x[W - 1] & x.any()):
-                    m.d.sync += [x.eq(x << 1), exp.eq(exp - 1)]
+                with m.Elif(shift_left):
+                    m.d.sync += x.eq(x << 1)
                 with m.Else():
                     m.next = "DONE"
             with m.State("DONE"):
@@ -352,7 +341,7 @@ class FloatMul(wiring.Component):
     pipelined = True
 
     def __init__(self, fmt=FloatFormat()):
-        _check_fmt(fmt)
+        check_float_format(fmt)
         self._fmt = fmt
         super().__init__({
             "i": In(stream.Signature(operands_layout(fmt))),
@@ -367,7 +356,7 @@ class FloatMul(wiring.Component):
         m = Module()
         fmt = self._fmt
         p, f = fmt.man_bits, fmt.frac_bits
-        advance = _pipeline(m, self.i, self.o, latency=1)
+        advance = stall_pipeline(m, self.i, self.o, latency=1)
         a, b = self.i.payload.a, self.i.payload.b
 
         ab = Signal(2 * f)
@@ -415,8 +404,8 @@ class FixedToFloat(wiring.Component):
     pipelined = True
 
     def __init__(self, fixed, fmt=FloatFormat()):
-        _check_fixed(fixed)
-        _check_fmt(fmt)
+        check_fixed_format(fixed)
+        check_float_format(fmt)
         self._fixed = fixed
         self._fmt = fmt
         super().__init__({
@@ -436,7 +425,7 @@ class FixedToFloat(wiring.Component):
         m = Module()
         fmt, fixed = self._fmt, self._fixed
         p, n = fmt.man_bits, fixed.width
-        advance = _pipeline(m, self.i, self.o, latency=1)
+        advance = stall_pipeline(m, self.i, self.o, latency=1)
         v = self.i.payload
         mag = Signal(n)                 # |v| <= 2**(n-1) fits n unsigned bits
         m.d.comb += mag.eq(Mux(v < 0, -v, v))
@@ -477,8 +466,8 @@ class FloatToFixed(wiring.Component):
     pipelined = True
 
     def __init__(self, fmt, fixed):
-        _check_fmt(fmt)
-        _check_fixed(fixed)
+        check_float_format(fmt)
+        check_fixed_format(fixed)
         self._fmt = fmt
         self._fixed = fixed
         super().__init__({
@@ -499,7 +488,7 @@ class FloatToFixed(wiring.Component):
         m = Module()
         fmt, fixed = self._fmt, self._fixed
         p, n = fmt.man_bits, fixed.width
-        advance = _pipeline(m, self.i, self.o, latency=1)
+        advance = stall_pipeline(m, self.i, self.o, latency=1)
         sign, exp, mant = _unpack(self.i.payload)
         # value * 2**frac_bits = mant * 2**s with s = exp - bias - (p-1) + frac_bits. The
         # product mant << (s + p + 1) holds the integer part above p + 1 fraction places;

@@ -15,15 +15,10 @@ flushed to zero). :func:`to_fixed` returns ``saturated`` in the same way.
 
 import numpy as np
 
-from hdl.formats import FloatFormat, FixedFormat
+from hdl.formats import check_float_format, check_fixed_format
 
 
 __all__ = ["encode", "decode", "add", "sub", "mul", "from_fixed", "to_fixed"]
-
-
-def _check_fmt(fmt):
-    if not isinstance(fmt, FloatFormat):
-        raise TypeError(f"fmt must be a FloatFormat, not {fmt!r}")
 
 
 def _bit_length(x):
@@ -101,7 +96,7 @@ def encode(fmt, x, *, flags=False):
     ValueError
         If ``x`` holds a NaN or an infinity, which the format cannot represent.
     """
-    _check_fmt(fmt)
+    check_float_format(fmt)
     x = np.asarray(x, np.float64)
     if not np.all(np.isfinite(x)):
         bad = x[~np.isfinite(x)].flat[0]
@@ -114,7 +109,7 @@ def encode(fmt, x, *, flags=False):
 
 def decode(fmt, words):
     """Exact float64 values of ``words``."""
-    _check_fmt(fmt)
+    check_float_format(fmt)
     sign, exp, mant = _unpack(fmt, words)
     mag = np.ldexp(mant.astype(np.float64), (exp - fmt.bias - fmt.frac_bits).astype(np.int32))
     return np.where(sign == 1, -mag, mag)
@@ -122,7 +117,7 @@ def decode(fmt, words):
 
 def add(fmt, a, b, *, flags=False):
     """Rounded sums ``a + b`` of words."""
-    _check_fmt(fmt)
+    check_float_format(fmt)
     sa, ea, ma = _unpack(fmt, a)
     sb, eb, mb = _unpack(fmt, b)
     sa, ea, ma, sb, eb, mb = np.broadcast_arrays(sa, ea, ma, sb, eb, mb)
@@ -151,14 +146,14 @@ def add(fmt, a, b, *, flags=False):
 
 def sub(fmt, a, b, *, flags=False):
     """Rounded differences ``a - b`` of words (addition of ``b`` with its sign flipped)."""
-    _check_fmt(fmt)
+    check_float_format(fmt)
     b = np.asarray(b, np.uint64) ^ np.uint64(1 << (fmt.width - 1))
     return add(fmt, a, b, flags=flags)
 
 
 def mul(fmt, a, b, *, flags=False):
     """Rounded products ``a * b`` of words."""
-    _check_fmt(fmt)
+    check_float_format(fmt)
     sa, ea, ma = _unpack(fmt, a)
     sb, eb, mb = _unpack(fmt, b)
     sign = sa ^ sb
@@ -168,15 +163,10 @@ def mul(fmt, a, b, *, flags=False):
     return _result(words, ov, uf, flags)
 
 
-def _check_fixed(fixed):
-    if not isinstance(fixed, FixedFormat):
-        raise TypeError(f"fixed must be a FixedFormat, not {fixed!r}")
-
-
 def from_fixed(fmt, fixed, ints, *, flags=False):
     """Round signed fixed-point words ``ints`` of format ``fixed`` to float words of ``fmt``."""
-    _check_fmt(fmt)
-    _check_fixed(fixed)
+    check_float_format(fmt)
+    check_fixed_format(fixed)
     v = np.asarray(ints, np.int64)
     if np.any((v < fixed.min_int) | (v > fixed.max_int)):
         bad = v[(v < fixed.min_int) | (v > fixed.max_int)].flat[0]
@@ -191,8 +181,8 @@ def to_fixed(fmt, fixed, words, *, flags=False):
 
     With ``flags=True`` returns ``(ints, saturated)``.
     """
-    _check_fmt(fmt)
-    _check_fixed(fixed)
+    check_float_format(fmt)
+    check_fixed_format(fixed)
     sign, exp, mant = _unpack(fmt, words)
     shift = exp - fmt.bias - fmt.frac_bits + fixed.frac_bits   # value * 2**frac = mant * 2**shift
     # Left shifts that would leave the fixed range saturate; clamp them before shifting.

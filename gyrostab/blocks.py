@@ -1,0 +1,86 @@
+"""Registry of the generator's blocks: what ``gyrostab verilog`` emits and ``gyrostab report``
+synthesises.
+
+Each :class:`Block` names a component factory, the parameters it was built with (written into
+the Verilog header and the report), and, where the paper gives one, the Table 3 row to set
+beside our figures and the area target of the issue that introduced the block. A later block
+joins the report with one more entry in :data:`BLOCKS`.
+"""
+
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+from hdl.fpmath import FloatFormat, FloatAdd, FloatMul, FixedFormat, FixedToFloat, FloatToFixed
+from hdl.fixedref import FixedAdd, FixedMul
+
+
+__all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name"]
+
+
+@dataclass(frozen=True)
+class PaperRow:
+    """A row of the paper's Table 3 ("Floating Point vs Fixed Point Operations")."""
+    operation: str
+    slices: int
+    mult18: int
+    latency_ns: float
+
+
+@dataclass(frozen=True)
+class Block:
+    name: str                           # module and file name
+    title: str
+    build: Callable[[], object]         # returns a fresh wiring.Component
+    params: dict = field(default_factory=dict)
+    paper: Optional[PaperRow] = None
+    target_slices: Optional[int] = None  # the issue's Yosys-estimate target, if any
+    target_mult18: Optional[int] = None
+
+
+_PAPER_FMT = FloatFormat(6, 18)         # "Calculating Attitude": 6-bit exponent, 18-bit mantissa
+# The rate and angle fixed-point formats arrive with the attitude core; this one is a
+# representative converter for the report: a 16-bit raw gyro count word (GX1 protocol).
+_RATE_FIXED = FixedFormat(16, 0)
+_ANGLE_FIXED = FixedFormat(2, 14)       # "angular precision ... beyond 14 bits will have no impact"
+
+
+def _fmt_params(fmt):
+    return {"exp_bits": fmt.exp_bits, "man_bits": fmt.man_bits, "rounding": fmt.rounding}
+
+
+BLOCKS = [
+    Block("float_add_parallel", "Float add, parallel (paper)",
+          lambda: FloatAdd(_PAPER_FMT, "parallel"),
+          {**_fmt_params(_PAPER_FMT), "architecture": "parallel"},
+          paper=PaperRow("Addition, float", 421, 0, 14.3),        # Table 3
+          target_slices=250, target_mult18=0),
+    Block("float_add_iterative", "Float add, iterative (minimal area)",
+          lambda: FloatAdd(_PAPER_FMT, "iterative"),
+          {**_fmt_params(_PAPER_FMT), "architecture": "iterative"},
+          paper=PaperRow("Addition, float", 421, 0, 14.3),        # Table 3
+          target_slices=80, target_mult18=0),
+    Block("float_mul", "Float multiply",
+          lambda: FloatMul(_PAPER_FMT),
+          _fmt_params(_PAPER_FMT),
+          paper=PaperRow("Multiplication, float", 51, 1, 15.1),   # Table 3
+          target_slices=40, target_mult18=1),
+    Block("fixed_to_float", "Fixed to float (Q16.0 to float)",
+          lambda: FixedToFloat(_RATE_FIXED, _PAPER_FMT),
+          {**_fmt_params(_PAPER_FMT), "fixed": _RATE_FIXED.describe()}),
+    Block("float_to_fixed", "Float to fixed (float to Q2.14)",
+          lambda: FloatToFixed(_PAPER_FMT, _ANGLE_FIXED),
+          {**_fmt_params(_PAPER_FMT), "fixed": _ANGLE_FIXED.describe()}),
+    Block("fixed_add_25", "Fixed add, 25 bit (reference)",
+          lambda: FixedAdd(25), {"width": 25},
+          paper=PaperRow("Addition, fixed", 27, 0, 7.0)),         # Table 3
+    Block("fixed_mul_25", "Fixed multiply, 25 bit (reference)",
+          lambda: FixedMul(25), {"width": 25},
+          paper=PaperRow("Multiplication, fixed", 53, 4, 15.6)),  # Table 3
+]
+
+
+def block_by_name(name):
+    for block in BLOCKS:
+        if block.name == name:
+            return block
+    raise ValueError(f"block must be one of {', '.join(b.name for b in BLOCKS)}, not {name!r}")

@@ -1,0 +1,76 @@
+"""The ``gyrostab`` command: generate Verilog, report resources, run benchmarks."""
+
+import argparse
+import os
+import sys
+
+
+def _verilog(args):
+    from .verilog import emit_verilog
+    for path in emit_verilog(args.out):
+        print(path)
+
+
+def _report(args):
+    from .report import run_report, write_report, update_readme, readme_table
+    report = run_report(os.path.join(args.out, "synth"), jobs=args.jobs)
+    write_report(report, args.out)
+    if args.readme:
+        update_readme(args.readme, report)
+    print(readme_table(report), end="")
+    print(f"written: {args.out}/resources.json {args.out}/resources.md")
+
+
+def _bench(args):
+    from .bench import main
+    main(args)
+
+
+def build_parser():
+    formatter = argparse.ArgumentDefaultsHelpFormatter
+    parser = argparse.ArgumentParser(
+        prog="gyrostab", formatter_class=formatter,
+        description="Gateware generator for FPGA attitude stabilisation "
+                    "(Stepaniak, Uijt de Haag, van Graas, 2008).")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("verilog", formatter_class=formatter,
+                       help="write Verilog of every block",
+                       description="Write Verilog of every registered block, one file each.")
+    p.add_argument("--out", metavar="DIR", default="build/verilog",
+                   help="output directory (default: %(default)s)")
+    p.set_defaults(func=_verilog)
+
+    p = sub.add_parser("report", formatter_class=formatter,
+                       help="synthesise every block for Spartan-3 and report its resources",
+                       description="Run Yosys synth_xilinx -family xc3s on every block and "
+                                   "write resources.json and resources.md.")
+    p.add_argument("--out", metavar="DIR", default="build/report",
+                   help="output directory (default: %(default)s)")
+    p.add_argument("--jobs", metavar="N", type=int, default=2,
+                   help="Yosys processes run at once (default: %(default)s)")
+    p.add_argument("--readme", metavar="FILE", default=None,
+                   help="also refresh the results table between the markers in FILE "
+                        "(default: %(default)s)")
+    p.set_defaults(func=_report)
+
+    p = sub.add_parser("bench", formatter_class=formatter,
+                       help="measure model and simulator throughput",
+                       description="Print operations per second of the bit-accurate model "
+                                   "and of the float units in pysim.")
+    p.add_argument("--model-ops", metavar="N", type=int, default=1_000_000,
+                   help="operations per model measurement (default: %(default)s)")
+    p.add_argument("--pysim-ops", metavar="N", type=int, default=2000,
+                   help="operations per pysim measurement (default: %(default)s)")
+    p.set_defaults(func=_bench)
+    return parser
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    args.func(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
