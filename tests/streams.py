@@ -1,13 +1,14 @@
 """Stream test helpers shared by every gateware test: drive a sink, collect a source.
 
 A stream unit is run with :func:`run_stream` on a list of packed input payloads; it returns
-the packed output payloads in order and, for each, its latency: the clock edges from the input
-transfer to the first cycle its result was valid. Random gaps on the input and back-pressure
+a :class:`Run`: the packed output payloads in order, for each its latency (the clock edges from
+the input transfer to the first cycle its result was valid), and the cycles the whole run took. Random gaps on the input and back-pressure
 on the output exercise the handshake; VCDs are written when ``GYROSTAB_VCD`` is set.
 """
 
 import os
 import random
+from typing import NamedTuple
 
 from amaranth.lib import data
 from amaranth.sim import Simulator
@@ -18,30 +19,39 @@ def _raw(payload):
     return payload.as_value() if isinstance(payload, data.View) else payload
 
 
+class Run(NamedTuple):
+    outputs: list
+    latencies: list
+    cycles: int             # cycles up to and including the last output transfer
+
+
 def run_stream(dut, inputs, *, sink="i", source="o", valid_prob=1.0, ready_prob=1.0,
                seed=0, vcd_name=None, max_cycles=None):
-    """Simulate ``dut`` on packed ``inputs``; return ``(outputs, latencies)``."""
+    """Simulate ``dut`` on packed ``inputs``; return a :class:`Run`."""
     i, o = getattr(dut, sink), getattr(dut, source)
     i_payload, o_payload = _raw(i.payload), _raw(o.payload)
     mask = (1 << len(o_payload)) - 1
     rng = random.Random(seed)
     outputs, latencies = [], []
     in_cycles = []
+    cycles = [0]
     limit = max_cycles if max_cycles is not None else 200 * (len(inputs) + 10)
 
     async def testbench(ctx):
         index = 0
+        offered = False                 # a stream source keeps valid up until the transfer
         waiting_since = None            # first cycle the pending output was valid
         for cycle in range(limit):
             if len(outputs) == len(inputs):
                 return
-            offer = index < len(inputs) and rng.random() < valid_prob
+            offer = index < len(inputs) and (offered or rng.random() < valid_prob)
             ctx.set(i.valid, offer)
             if offer:
                 ctx.set(i_payload, inputs[index])
             ctx.set(o.ready, rng.random() < ready_prob)
             _, _, i_valid, i_ready, o_valid, o_ready, payload = await ctx.tick().sample(
                 i.valid, i.ready, o.valid, o.ready, o_payload)
+            offered = offer and not i_ready
             if i_valid and i_ready:
                 in_cycles.append(cycle)
                 index += 1
@@ -51,6 +61,7 @@ def run_stream(dut, inputs, *, sink="i", source="o", valid_prob=1.0, ready_prob=
                 outputs.append(payload & mask)
                 latencies.append(waiting_since - in_cycles[len(outputs) - 1])
                 waiting_since = None
+                cycles[0] = cycle + 1
         raise AssertionError(f"{len(outputs)} of {len(inputs)} results after {limit} cycles")
 
     sim = Simulator(dut)
@@ -63,4 +74,4 @@ def run_stream(dut, inputs, *, sink="i", source="o", valid_prob=1.0, ready_prob=
             sim.run()
     else:
         sim.run()
-    return outputs, latencies
+    return Run(outputs, latencies, cycles[0])

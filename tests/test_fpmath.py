@@ -1,0 +1,196 @@
+"""The float units in pysim against the bit-accurate model: corner table, random vectors,
+latency, handshake, parameter errors."""
+
+import numpy as np
+import pytest
+
+from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFloat,
+                        FloatToFixed, ADD_ARCHITECTURES)
+from sim import fpmodel
+from streams import run_stream
+from vectors import corner_pairs, random_pairs, word, neg
+
+
+FORMATS = [FloatFormat(6, 18), FloatFormat(8, 24), FloatFormat(4, 8),
+           FloatFormat(6, 18, "truncate")]
+IDS = [f.describe() for f in FORMATS]
+N_RANDOM = 10_000
+
+
+def _pack_operands(fmt, a, b, sub):
+    w = fmt.width
+    return [int(x) | int(y) << w | int(s) << 2 * w for x, y, s in zip(a, b, sub)]
+
+
+def _pack_results(fmt, words, ov, uf):
+    w = fmt.width
+    return [int(x) | int(o) << w | int(u) << (w + 1) for x, o, u in zip(words, ov, uf)]
+
+
+def _vectors(fmt, seed, n=N_RANDOM):
+    rng = np.random.default_rng(seed)
+    corners = corner_pairs(fmt)
+    ca = np.array([c[1] for c in corners], np.uint64)
+    cb = np.array([c[2] for c in corners], np.uint64)
+    ra, rb = random_pairs(fmt, n, rng)
+    # Every corner case both as an addition and as a subtraction.
+    a = np.concatenate([ca, ca, ra])
+    b = np.concatenate([cb, cb, rb])
+    sub = np.concatenate([np.zeros(len(ca), int), np.ones(len(ca), int),
+                          rng.integers(0, 2, n)])
+    return a, b, sub
+
+
+def _model_add(fmt, a, b, sub):
+    s = fpmodel.add(fmt, a, b, flags=True)
+    d = fpmodel.sub(fmt, a, b, flags=True)
+    return [np.where(sub == 1, y, x) for x, y in zip(s, d)]
+
+
+def _mismatches(got, want, a, b):
+    bad = [k for k in range(len(want)) if got[k] != want[k]]
+    return [(hex(int(a[k])), hex(int(b[k])), hex(got[k]), hex(want[k])) for k in bad[:5]], len(bad)
+
+
+@pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
+@pytest.mark.parametrize("arch", ADD_ARCHITECTURES)
+def test_add_matches_model(fmt, arch):
+    a, b, sub = _vectors(fmt, seed=fmt.width + len(arch))
+    dut = FloatAdd(fmt, arch)
+    run = run_stream(dut, _pack_operands(fmt, a, b, sub), vcd_name=f"add_{arch}_{fmt.width}")
+    want = _pack_results(fmt, *_model_add(fmt, a, b, sub))
+    first, count = _mismatches(run.outputs, want, a, b)
+    assert count == 0, f"{count} mismatches, first: {first}"
+    if dut.pipelined:
+        assert set(run.latencies) == {dut.latency}
+    else:
+        assert 3 <= min(run.latencies) and max(run.latencies) == dut.latency
+
+
+@pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
+def test_mul_matches_model(fmt):
+    a, b, sub = _vectors(fmt, seed=fmt.width + 100)
+    dut = FloatMul(fmt)
+    run = run_stream(dut, _pack_operands(fmt, a, b, sub), vcd_name=f"mul_{fmt.width}")
+    want = _pack_results(fmt, *fpmodel.mul(fmt, a, b, flags=True))
+    first, count = _mismatches(run.outputs, want, a, b)
+    assert count == 0, f"{count} mismatches, first: {first}"
+    assert set(run.latencies) == {1}
+
+
+def test_iterative_latency_table():
+    # latency = 3 + min(d, man_bits + 3) + (left shifts), worked out by hand per case.
+    fmt = FloatFormat(6, 18)
+    p, mid = fmt.man_bits, 32
+    one, ulp1 = word(fmt, 0, mid), word(fmt, 0, mid, 1)
+    cases = [
+        (one, one, 0, 3),                           # d = 0, carry: one right shift
+        (one, word(fmt, 0, mid - 1), 0, 4),         # d = 1, already normal
+        (ulp1, one, 1, 3 + (p - 1)),                # cancellation to the last bit
+        (one, word(fmt, 0, mid - 30), 1, p + 7),    # d clamped to p + 3, then one shift
+        (one, word(fmt, 0, 0), 0, 3),               # a zero needs no alignment
+    ]
+    dut = FloatAdd(fmt, "iterative")
+    run = run_stream(dut, _pack_operands(fmt, *zip(*[c[:3] for c in cases])))
+    assert run.latencies == [c[3] for c in cases]
+    assert dut.latency == p + 7
+
+
+UNITS = [("add_parallel", lambda f: FloatAdd(f, "parallel")),
+         ("add_iterative", lambda f: FloatAdd(f, "iterative")),
+         ("mul", FloatMul)]
+
+
+@pytest.mark.parametrize("name, build", UNITS, ids=[u[0] for u in UNITS])
+def test_handshake_gaps_and_backpressure(name, build):
+    fmt = FloatFormat(6, 18)
+    a, b, sub = _vectors(fmt, seed=7, n=1500)
+    dut = build(fmt)
+    run = run_stream(dut, _pack_operands(fmt, a, b, sub), valid_prob=0.5, ready_prob=0.4,
+                     seed=3, vcd_name=f"handshake_{name}")
+    model = _model_add(fmt, a, b, sub) if name != "mul" else fpmodel.mul(fmt, a, b, flags=True)
+    assert run.outputs == _pack_results(fmt, *model)     # none lost, duplicated or reordered
+
+
+@pytest.mark.parametrize("name, build", UNITS[::2], ids=[u[0] for u in UNITS[::2]])
+def test_pipelined_units_take_one_operation_per_cycle(name, build):
+    fmt = FloatFormat(6, 18)
+    a, b, sub = _vectors(fmt, seed=8, n=500)
+    dut = build(fmt)
+    run = run_stream(dut, _pack_operands(fmt, a, b, sub))
+    assert run.cycles == len(a) + dut.latency
+
+
+def test_iterative_holds_its_result_until_taken():
+    fmt = FloatFormat(4, 8)
+    a, b, sub = _vectors(fmt, seed=9, n=300)
+    dut = FloatAdd(fmt, "iterative")
+    run = run_stream(dut, _pack_operands(fmt, a, b, sub), ready_prob=0.1, seed=1)
+    assert run.outputs == _pack_results(fmt, *_model_add(fmt, a, b, sub))
+
+
+CONVERSIONS = [
+    (FloatFormat(6, 18), FixedFormat(16, 0)), (FloatFormat(6, 18), FixedFormat(2, 14)),
+    (FloatFormat(6, 18), FixedFormat(4, 28)), (FloatFormat(6, 18, "truncate"), FixedFormat(4, 28)),
+    (FloatFormat(8, 24), FixedFormat(32, 8)), (FloatFormat(4, 8), FixedFormat(16, 0)),
+    (FloatFormat(4, 8), FixedFormat(1, 7)),
+]
+CONV_IDS = [f"{f.describe()}-{q.describe()}" for f, q in CONVERSIONS]
+
+
+def _fixed_vectors(fixed, rng, n):
+    special = [0, 1, -1, 2, 3, fixed.min_int, fixed.max_int, fixed.min_int + 1, fixed.max_int - 1]
+    special += [s << k for k in range(fixed.width - 1) for s in (1, -1, 3, -3)
+                if fixed.min_int <= s << k <= fixed.max_int]
+    return np.array(special + rng.integers(fixed.min_int, fixed.max_int, n,
+                                           endpoint=True).tolist(), np.int64)
+
+
+@pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
+def test_fixed_to_float_matches_model(fmt, fixed):
+    rng = np.random.default_rng(fixed.width)
+    ints = _fixed_vectors(fixed, rng, 4000)
+    dut = FixedToFloat(fixed, fmt)
+    run = run_stream(dut, [int(v) & ((1 << fixed.width) - 1) for v in ints])
+    want = _pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
+    first, count = _mismatches(run.outputs, want, ints, ints)
+    assert count == 0, f"{count} mismatches, first: {first}"
+    assert set(run.latencies) == {dut.latency} == {1}
+
+
+@pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
+def test_float_to_fixed_matches_model(fmt, fixed):
+    rng = np.random.default_rng(fixed.width + 1)
+    corners = [w for c in corner_pairs(fmt) for w in c[1:]]
+    # Words around the fixed range and its resolution, where saturation and rounding act.
+    exps = rng.integers(max(1, fmt.bias - fixed.frac_bits - 3),
+                        min(fmt.max_exp, fmt.bias + fixed.int_bits + 2) + 1, 4000)
+    near = [word(fmt, int(rng.integers(2)), int(e), int(rng.integers(1 << fmt.frac_bits)))
+            for e in exps]
+    words = np.array(corners + near + rng.integers(0, 1 << fmt.width, 2000).tolist(), np.uint64)
+    dut = FloatToFixed(fmt, fixed)
+    run = run_stream(dut, [int(w) for w in words])
+    values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
+    want = [(int(v) & ((1 << fixed.width) - 1)) | int(s) << fixed.width
+            for v, s in zip(values, saturated)]
+    first, count = _mismatches(run.outputs, want, words, words)
+    assert count == 0, f"{count} mismatches, first: {first}"
+    # Saturation must have been exercised wherever the float range exceeds the fixed one.
+    assert saturated.any() == (fmt.max_value > fixed.max_int / 2 ** fixed.frac_bits)
+    assert set(run.latencies) == {dut.latency} == {1}
+
+
+def test_parameter_errors():
+    with pytest.raises(ValueError) as info:
+        FloatAdd(FloatFormat(), "serial")
+    assert str(info.value) == ("architecture must be one of 'parallel', 'iterative', "
+                               "not 'serial'")
+    with pytest.raises(TypeError) as info:
+        FloatMul((6, 18))
+    assert str(info.value) == "fmt must be a FloatFormat, not (6, 18)"
+    with pytest.raises(TypeError) as info:
+        FixedToFloat(16, FloatFormat())
+    assert str(info.value) == "fixed must be a FixedFormat, not 16"
+    with pytest.raises(TypeError) as info:
+        FloatToFixed("float", FixedFormat(2, 14))
+    assert str(info.value) == "fmt must be a FloatFormat, not 'float'"

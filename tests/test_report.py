@@ -1,0 +1,88 @@
+"""The resource report: the slice formula, a real Yosys run over the registry, the README."""
+
+import json
+import os
+
+import pytest
+
+from gyrostab import cli
+from gyrostab.blocks import BLOCKS, block_by_name
+from gyrostab.report import (count_resources, run_report, write_report, readme_table,
+                             README_BEGIN, README_END, update_readme)
+
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_slice_estimate_formula():
+    # max(ceil(LUT/2), ceil(FF/2), MUXF5, MUXF6+F7+F8, ceil(MUXCY/2)), each term in turn.
+    assert count_resources({"LUT4": 10, "LUT1": 1, "FDRE": 4}).slices == 6
+    assert count_resources({"LUT2": 2, "FDRE": 7, "FDSE": 2}).slices == 5
+    assert count_resources({"LUT2": 2, "MUXF5": 9}).slices == 9
+    assert count_resources({"MUXF6": 2, "MUXF7": 3, "MUXF8": 1}).slices == 6
+    assert count_resources({"MUXCY": 7, "XORCY": 7}).slices == 4
+    r = count_resources({"INV": 3, "LUT3": 1, "MULT18X18": 2, "BUFG": 1})
+    assert (r.luts, r.mult18, r.other) == (4, 2, {"BUFG": 1})
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    return run_report(str(tmp_path_factory.mktemp("synth")))
+
+
+@pytest.mark.synth
+def test_report_covers_every_block(report, tmp_path):
+    assert [e["name"] for e in report["blocks"]] == [b.name for b in BLOCKS]
+    write_report(report, str(tmp_path))
+    data = json.loads((tmp_path / "resources.json").read_text())
+    assert data == json.loads(json.dumps(report))
+    md = (tmp_path / "resources.md").read_text()
+    for block in BLOCKS:
+        assert block.title in md
+        if block.paper:
+            assert f"{block.paper.slices} / {block.paper.mult18}" in md
+    for e in report["blocks"]:
+        assert e["slices"] > 0 and e["luts"] > 0 and e["cells"]["ff"] > 0
+
+
+@pytest.mark.synth
+def test_float_multiplier_uses_exactly_one_mult18x18(report):
+    # Table 3: the float multiply takes one 18x18 multiplier; the adders take none.
+    entries = {e["name"]: e for e in report["blocks"]}
+    assert entries["float_mul"]["cells"]["mult18"] == 1
+    assert entries["float_add_parallel"]["cells"]["mult18"] == 0
+    assert entries["float_add_iterative"]["cells"]["mult18"] == 0
+
+
+@pytest.mark.synth
+def test_readme_table_is_the_reports(report):
+    with open(os.path.join(ROOT, "README.md")) as f:
+        text = f.read()
+    table = text.split(README_BEGIN, 1)[1].split(README_END, 1)[0].strip()
+    assert table == readme_table(report).strip(), \
+        "README results are stale: run `gyrostab report --readme README.md`"
+
+
+def test_update_readme_needs_markers(tmp_path):
+    path = tmp_path / "README.md"
+    path.write_text("no markers\n")
+    with pytest.raises(ValueError, match="must contain the markers"):
+        update_readme(str(path), {"blocks": []})
+
+
+def test_block_by_name():
+    assert block_by_name("float_mul").name == "float_mul"
+    with pytest.raises(ValueError, match=r"^block must be one of float_add_parallel, .*, "
+                                         r"not 'nope'$"):
+        block_by_name("nope")
+
+
+@pytest.mark.parametrize("argv", [[], ["verilog"], ["report"], ["bench"]])
+def test_cli_help(argv, capsys):
+    with pytest.raises(SystemExit) as info:
+        cli.main(argv + ["--help"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    assert "usage: gyrostab" in out
+    if argv:
+        assert "(default: " in out
