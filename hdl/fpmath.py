@@ -129,11 +129,18 @@ class FloatAdd(wiring.Component):
     ``"parallel"`` is the paper's adder: operands ordered by magnitude and the smaller aligned
     by a barrel shifter (cycle 1), the significands added (cycle 2), the sum normalised by a
     leading-zero count and shifter and rounded (cycle 3): latency 3, one operation per cycle.
-    ``"iterative"`` trades time for area: the smaller operand is aligned one bit per cycle, the
-    sum normalised one bit per cycle, and the rounding is folded into the output; latency
-    ``3 + min(d, man_bits + 3) + n`` for an exponent difference ``d`` and ``n`` normalising
-    shifts, at most :attr:`latency` ``= man_bits + 7``. Both keep three extra bits (guard,
-    round, sticky), which is enough for a correctly rounded sum.
+    ``"iterative"`` trades time for area: one full adder works bit-serially. The operand with
+    the smaller exponent is shifted right one place per cycle (what falls off kept as a sticky
+    bit), ``a - b`` or ``a + b`` is formed LSB first into a ring register, negated serially if
+    negative, normalised by rotating the leading one to the top, rounded by a serial
+    incrementer, and saturated or flushed by one more pass if the exponent left its range.
+    With ``W = man_bits + 3``, ``A = min(|exp_a - exp_b|, W)`` and ``L`` the position of the
+    leading one of ``|a +- b|`` (0..W), the latency is ``A + W + 3`` for a zero result and
+    otherwise ``A + W + 4 + (L + 1) + (W + 1) * (negated + rounded + forced)``, where
+    ``rounded`` is 1 for ``"nearest_even"``; :attr:`latency` is the bound ``6 W + 8``.
+
+    Both keep three extra bits (guard, round, sticky) below the significand, which is enough
+    for a correctly rounded sum.
 
     Parameters
     ----------
@@ -177,7 +184,9 @@ class FloatAdd(wiring.Component):
     @property
     def latency(self):
         """Clock edges from operand transfer to a valid result (worst case if iterative)."""
-        return 3 if self._architecture == "parallel" else self._fmt.man_bits + 7
+        if self._architecture == "parallel":
+            return 3
+        return 6 * (self._fmt.man_bits + 3) + 8
 
     @property
     def pipelined(self):
@@ -268,55 +277,137 @@ class FloatAdd(wiring.Component):
     def _elaborate_iterative(self, m):
         fmt = self._fmt
         p = fmt.man_bits
-        W = p + 3
-        x = Signal(W + 1)               # carry, significand, guard, round, sticky
-        y = Signal(W)
-        exp = Signal(signed(fmt.exp_bits + 2))
-        d = Signal(range(W + 1))
-        sub, sign, zsign = Signal(), Signal(), Signal()
+        W = p + 3                       # significand, guard, round, sticky
+        a, b = self.i.payload.a, self.i.payload.b
+        b_sign = b.sign ^ self.i.payload.sub
+        _, _, a_mant = _unpack(a)
+        _, _, b_mant = _unpack(b)
+        diff = a.exp - b.exp
 
-        x_in, x_sign, y_in, y_sign, zero_sign = self._order(m)
-        _, x_exp, x_mant = _unpack(x_in)
-        _, y_exp, y_mant = _unpack(y_in)
-        diff = x_exp - y_exp
+        x, y = Signal(W), Signal(W)     # the operands, consumed LSB first
+        z = Signal(W + 1)               # the sum, entered at the top; afterwards a ring
+        d = Signal(signed(fmt.exp_bits + 1))     # exponent difference still to align
+        exp = Signal(signed(fmt.exp_bits + 2))
+        k = Signal(range(W + 1))        # bit counter of a pass over z
+        lead = Signal(range(W + 1))     # position of the sum's leading one
+        carry, sub, sign, zsign = Signal(), Signal(), Signal(), Signal()
+        nonzero, guard, sticky = Signal(), Signal(), Signal()
+        overflow, underflow = Signal(), Signal()
+        last = k == W
+
+        # One full adder: z = x - y as x + ~y + 1 over W + 1 bits (carry starts at ``sub``).
+        y_bit = y[0] ^ sub
+        s_bit = x[0] ^ y_bit ^ carry
+        s_carry = (x[0] & y_bit) | (x[0] & carry) | (y_bit & carry)
+
+        # Up/down counters on one carry chain each; state assignments below take priority.
+        exp_step, exp_down = Signal(), Signal()
+        with m.If(exp_step):
+            m.d.sync += exp.eq(exp + Mux(exp_down, -1, 1))
+        d_step = Signal()
+        with m.If(d_step):
+            m.d.sync += d.eq(d + Mux(d > 0, -1, 1))
 
         with m.FSM():
             with m.State("IDLE"):
                 m.d.comb += self.i.ready.eq(1)
                 with m.If(self.i.valid):
                     m.d.sync += [
-                        x.eq(Cat(Const(0, 3), x_mant)), y.eq(Cat(Const(0, 3), y_mant)),
-                        exp.eq(x_exp),
-                        # A zero y needs no alignment; beyond W places all of y is sticky.
-                        d.eq(Mux(y_exp == 0, 0, Mux(diff > W, W, diff))),
-                        sub.eq(x_sign ^ y_sign), sign.eq(x_sign), zsign.eq(zero_sign),
+                        x.eq(Cat(Const(0, 3), a_mant)), y.eq(Cat(Const(0, 3), b_mant)),
+                        d.eq(diff), exp.eq(Mux(diff < 0, b.exp, a.exp)),
+                        sub.eq(a.sign ^ b_sign), carry.eq(a.sign ^ b_sign),
+                        # z = a - b: the sign of a, flipped if the difference is negative.
+                        sign.eq(a.sign), zsign.eq(a.sign & b_sign),
+                        k.eq(0), nonzero.eq(0), overflow.eq(0), underflow.eq(0),
                     ]
                     m.next = "ALIGN"
             with m.State("ALIGN"):
-                with m.If(d != 0):
-                    m.d.sync += [y.eq(Cat(y[0] | y[1], y[2:])), d.eq(d - 1)]
+                # The operand with the smaller exponent moves right, what falls off ORed into
+                # its LSB (sticky), until the exponents agree or all of it is sticky.
+                with m.If((d != 0) & ~last):
+                    m.d.comb += d_step.eq(1)
+                    m.d.sync += k.eq(k + 1)
+                    with m.If(d > 0):
+                        m.d.sync += y.eq(Cat(y[0] | y[1], y[2:]))
+                    with m.Else():
+                        m.d.sync += x.eq(Cat(x[0] | x[1], x[2:]))
                 with m.Else():
-                    m.d.sync += x.eq(_add_sub(m, x, y, sub))
+                    m.d.sync += k.eq(0)
+                    m.next = "ADD"
+            with m.State("ADD"):
+                # W + 1 bits of x - y, LSB first. The exponent goes down by W so that each
+                # rotation of NORMALISE can raise it by one.
+                m.d.comb += [exp_step.eq(~last), exp_down.eq(1)]
+                m.d.sync += [x.eq(x >> 1), y.eq(y >> 1), z.eq(Cat(z[1:], s_bit)),
+                             carry.eq(s_carry), k.eq(k + 1)]
+                with m.If(s_bit):
+                    m.d.sync += [lead.eq(k), nonzero.eq(1)]
+                with m.If(last):
+                    m.d.sync += k.eq(0)
+                    with m.If(sub & s_bit):         # bit W is the sign of a - b
+                        m.d.sync += [carry.eq(0), sign.eq(~sign)]
+                        m.next = "NEGATE"
+                    with m.Elif(nonzero | s_bit):
+                        m.next = "NORMALISE"
+                    with m.Else():
+                        m.next = "DONE"
+            with m.State("NEGATE"):
+                # Two's complement, serially: bits pass until the first one, then invert.
+                flipped = z[0] ^ carry
+                m.d.sync += [z.eq(Cat(z[1:], flipped)), carry.eq(carry | z[0]), k.eq(k + 1)]
+                with m.If(flipped):
+                    m.d.sync += lead.eq(k)
+                with m.If(last):
+                    m.d.sync += k.eq(0)
                     m.next = "NORMALISE"
             with m.State("NORMALISE"):
-                shift_left = ~x[W] & ~x[W - 1] & x.any()
-                with m.If(x[W] | shift_left):
-                    m.d.sync += exp.eq(exp + Mux(x[W], 1, -1))
-                with m.If(x[W]):
-                    m.d.sync += x.eq(Cat(x[0] | x[1], x[2:]))
-                    m.next = "DONE"
-                with m.Elif(shift_left):
-                    m.d.sync += x.eq(x << 1)
+                # Rotating right lead + 1 times brings the leading one to the top; the zeros
+                # above it wrap round to the bottom.
+                m.d.comb += exp_step.eq(1)
+                m.d.sync += [z.eq(Cat(z[1:], z[0])), lead.eq(lead - 1)]
+                with m.If(lead == 0):
+                    m.d.sync += [carry.eq(0), sticky.eq(0)]
+                    m.next = "ROUND" if fmt.rounding == "nearest_even" else "CHECK"
+            with m.State("ROUND"):
+                # One more rotation: bits 0-2 are sticky, bit 3 the guard, and from bit 4 (the
+                # last place) up the significand passes a serial incrementer.
+                c_in = Mux(k == 4, guard & (sticky | z[0]), carry)
+                c_out = z[0] & c_in
+                m.d.sync += [z.eq(Cat(z[1:], z[0] ^ c_in)), carry.eq(c_out), k.eq(k + 1)]
+                with m.If(k < 3):
+                    m.d.sync += sticky.eq(sticky | z[0])
+                with m.If(k == 3):
+                    m.d.sync += guard.eq(z[0])
+                with m.If(last):
+                    m.d.comb += exp_step.eq(c_out)  # 1.11..1 rounded up to 10.00..0
+                    m.d.sync += k.eq(0)
+                    m.next = "CHECK"
+            with m.State("CHECK"):
+                ov, uf = exp > fmt.max_exp, exp < 1
+                m.d.sync += [overflow.eq(ov), underflow.eq(uf)]
+                with m.If(ov | uf):
+                    m.next = "FORCE"
                 with m.Else():
+                    m.next = "DONE"
+            with m.State("FORCE"):
+                # Saturate (all ones) or flush (all zeros) the significand, serially.
+                m.d.sync += [z.eq(Cat(z[1:], overflow)), k.eq(k + 1)]
+                with m.If(last):
                     m.next = "DONE"
             with m.State("DONE"):
                 m.d.comb += self.o.valid.eq(1)
                 with m.If(self.o.ready):
                     m.next = "IDLE"
 
-        zero = ~x.any()
-        _round_pack(m, fmt, self.o.payload, sign=Mux(zero, zsign, sign), exp=exp,
-                    mant=x[3:W], guard=x[2], sticky=x[1] | x[0], zero=zero)
+        zero = ~nonzero
+        m.d.comb += [
+            self.o.payload.value.sign.eq(Mux(zero, zsign, sign)),
+            self.o.payload.value.exp.eq(Mux(overflow, fmt.max_exp,
+                                            Mux(underflow | zero, 0, exp))),
+            self.o.payload.value.frac.eq(z[4:W]),
+            self.o.payload.overflow.eq(overflow),
+            self.o.payload.underflow.eq(underflow),
+        ]
 
 
 class FloatMul(wiring.Component):

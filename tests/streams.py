@@ -41,14 +41,21 @@ def run_stream(dut, inputs, *, sink="i", source="o", valid_prob=1.0, ready_prob=
         index = 0
         offered = False                 # a stream source keeps valid up until the transfer
         waiting_since = None            # first cycle the pending output was valid
+        driven = {}                     # set a signal only when its value changes
+
+        def drive(signal, value):
+            if driven.get(id(signal)) != value:
+                ctx.set(signal, value)
+                driven[id(signal)] = value
+
         for cycle in range(limit):
             if len(outputs) == len(inputs):
                 return
             offer = index < len(inputs) and (offered or rng.random() < valid_prob)
-            ctx.set(i.valid, offer)
+            drive(i.valid, offer)
             if offer:
-                ctx.set(i_payload, inputs[index])
-            ctx.set(o.ready, rng.random() < ready_prob)
+                drive(i_payload, inputs[index])
+            drive(o.ready, ready_prob >= 1 or rng.random() < ready_prob)
             _, _, i_valid, i_ready, o_valid, o_ready, payload = await ctx.tick().sample(
                 i.valid, i.ready, o.valid, o.ready, o_payload)
             offered = offer and not i_ready

@@ -64,7 +64,7 @@ def test_add_matches_model(fmt, arch):
     if dut.pipelined:
         assert set(run.latencies) == {dut.latency}
     else:
-        assert 3 <= min(run.latencies) and max(run.latencies) == dut.latency
+        assert fmt.man_bits + 6 <= min(run.latencies) and max(run.latencies) <= dut.latency
 
 
 @pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
@@ -79,21 +79,27 @@ def test_mul_matches_model(fmt):
 
 
 def test_iterative_latency_table():
-    # latency = 3 + min(d, man_bits + 3) + (left shifts), worked out by hand per case.
+    # The documented latency, A + W + 3 for a zero result, else
+    # A + W + 4 + (L + 1) + (W + 1) * (negated + rounded + forced), worked out per case.
     fmt = FloatFormat(6, 18)
-    p, mid = fmt.man_bits, 32
+    W, mid = fmt.man_bits + 3, 32
     one, ulp1 = word(fmt, 0, mid), word(fmt, 0, mid, 1)
+    mx = word(fmt, 0, fmt.max_exp, (1 << fmt.frac_bits) - 1)
+    rnd = W + 1
     cases = [
-        (one, one, 0, 3),                           # d = 0, carry: one right shift
-        (one, word(fmt, 0, mid - 1), 0, 4),         # d = 1, already normal
-        (ulp1, one, 1, 3 + (p - 1)),                # cancellation to the last bit
-        (one, word(fmt, 0, mid - 30), 1, p + 7),    # d clamped to p + 3, then one shift
-        (one, word(fmt, 0, 0), 0, 3),               # a zero needs no alignment
+        (one, one, 0, 0 + W + 4 + (W + 1) + rnd),                 # carry: L = W
+        (one, word(fmt, 0, mid - 1), 0, 1 + W + 4 + W + rnd),     # A = 1, L = W - 1
+        (ulp1, one, 1, 0 + W + 4 + 4 + rnd),                      # cancellation: L = 3
+        (one, word(fmt, 0, mid - 30), 1, W + W + 4 + (W - 1) + rnd),  # A clamped to W
+        (one, word(fmt, 0, 0), 0, W + W + 4 + W + rnd),           # a zero is aligned too
+        (one, one, 1, 0 + W + 3),                                 # zero result
+        (one, word(fmt, 0, mid, 1 << 16), 1, W + 4 + (W + 1) + (W - 1) + rnd),  # -0.5: L = W - 2
+        (mx, mx, 0, W + 4 + (W + 1) + rnd + (W + 1)),             # forced: saturated
     ]
     dut = FloatAdd(fmt, "iterative")
     run = run_stream(dut, _pack_operands(fmt, *zip(*[c[:3] for c in cases])))
     assert run.latencies == [c[3] for c in cases]
-    assert dut.latency == p + 7
+    assert max(c[3] for c in cases) <= dut.latency == 6 * W + 8
 
 
 UNITS = [("add_parallel", lambda f: FloatAdd(f, "parallel")),
@@ -180,6 +186,7 @@ def test_float_to_fixed_matches_model(fmt, fixed):
     assert set(run.latencies) == {dut.latency} == {1}
 
 
+@pytest.mark.filterwarnings("ignore::amaranth.hdl.UnusedElaboratable")
 def test_parameter_errors():
     with pytest.raises(ValueError) as info:
         FloatAdd(FloatFormat(), "serial")
