@@ -286,10 +286,15 @@ class FloatAdd(wiring.Component):
 
         x, y = Signal(W), Signal(W)     # the operands, consumed LSB first
         z = Signal(W + 1)               # the sum, entered at the top; afterwards a ring
-        d = Signal(signed(fmt.exp_bits + 1))     # exponent difference still to align
-        exp = Signal(signed(fmt.exp_bits + 2))
+        d = Signal(fmt.exp_bits)        # |exp_a - exp_b|: the places to align
+        x_small = Signal()              # exp_a < exp_b: x is the operand to align
+        big_exp = Signal(fmt.exp_bits)  # max(exp_a, exp_b)
         k = Signal(range(W + 1))        # bit counter of a pass over z
-        lead = Signal(range(W + 1))     # position of the sum's leading one
+        # Position of the sum's leading one relative to the significand's top, W - 1: the
+        # exponent correction of normalisation.
+        shift = Signal(signed(bits_for(W) + 1))
+        k_shift = Signal.like(shift)
+        round_carry = Signal()
         carry, sub, sign, zsign = Signal(), Signal(), Signal(), Signal()
         nonzero, guard, sticky = Signal(), Signal(), Signal()
         overflow, underflow = Signal(), Signal()
@@ -300,13 +305,9 @@ class FloatAdd(wiring.Component):
         s_bit = x[0] ^ y_bit ^ carry
         s_carry = (x[0] & y_bit) | (x[0] & carry) | (y_bit & carry)
 
-        # Up/down counters on one carry chain each; state assignments below take priority.
-        exp_step, exp_down = Signal(), Signal()
-        with m.If(exp_step):
-            m.d.sync += exp.eq(exp + Mux(exp_down, -1, 1))
-        d_step = Signal()
-        with m.If(d_step):
-            m.d.sync += d.eq(d + Mux(d > 0, -1, 1))
+        m.d.comb += k_shift.eq(k - (W - 1))
+        exp = Signal(signed(fmt.exp_bits + 2))
+        m.d.comb += exp.eq(big_exp + shift + round_carry)
 
         with m.FSM():
             with m.State("IDLE"):
@@ -314,7 +315,8 @@ class FloatAdd(wiring.Component):
                 with m.If(self.i.valid):
                     m.d.sync += [
                         x.eq(Cat(Const(0, 3), a_mant)), y.eq(Cat(Const(0, 3), b_mant)),
-                        d.eq(diff), exp.eq(Mux(diff < 0, b.exp, a.exp)),
+                        d.eq(Mux(diff < 0, -diff, diff)), x_small.eq(diff < 0),
+                        big_exp.eq(Mux(diff < 0, b.exp, a.exp)), round_carry.eq(0),
                         sub.eq(a.sign ^ b_sign), carry.eq(a.sign ^ b_sign),
                         # z = a - b: the sign of a, flipped if the difference is negative.
                         sign.eq(a.sign), zsign.eq(a.sign & b_sign),
@@ -324,24 +326,21 @@ class FloatAdd(wiring.Component):
             with m.State("ALIGN"):
                 # The operand with the smaller exponent moves right, what falls off ORed into
                 # its LSB (sticky), until the exponents agree or all of it is sticky.
-                with m.If((d != 0) & ~last):
-                    m.d.comb += d_step.eq(1)
+                with m.If((k != d) & ~last):
                     m.d.sync += k.eq(k + 1)
-                    with m.If(d > 0):
-                        m.d.sync += y.eq(Cat(y[0] | y[1], y[2:]))
-                    with m.Else():
+                    with m.If(x_small):
                         m.d.sync += x.eq(Cat(x[0] | x[1], x[2:]))
+                    with m.Else():
+                        m.d.sync += y.eq(Cat(y[0] | y[1], y[2:]))
                 with m.Else():
                     m.d.sync += k.eq(0)
                     m.next = "ADD"
             with m.State("ADD"):
-                # W + 1 bits of x - y, LSB first. The exponent goes down by W so that each
-                # rotation of NORMALISE can raise it by one.
-                m.d.comb += [exp_step.eq(~last), exp_down.eq(1)]
+                # W + 1 bits of x - y, LSB first.
                 m.d.sync += [x.eq(x >> 1), y.eq(y >> 1), z.eq(Cat(z[1:], s_bit)),
                              carry.eq(s_carry), k.eq(k + 1)]
                 with m.If(s_bit):
-                    m.d.sync += [lead.eq(k), nonzero.eq(1)]
+                    m.d.sync += [shift.eq(k_shift), nonzero.eq(1)]
                 with m.If(last):
                     m.d.sync += k.eq(0)
                     with m.If(sub & s_bit):         # bit W is the sign of a - b
@@ -356,17 +355,16 @@ class FloatAdd(wiring.Component):
                 flipped = z[0] ^ carry
                 m.d.sync += [z.eq(Cat(z[1:], flipped)), carry.eq(carry | z[0]), k.eq(k + 1)]
                 with m.If(flipped):
-                    m.d.sync += lead.eq(k)
+                    m.d.sync += shift.eq(k_shift)
                 with m.If(last):
                     m.d.sync += k.eq(0)
                     m.next = "NORMALISE"
             with m.State("NORMALISE"):
-                # Rotating right lead + 1 times brings the leading one to the top; the zeros
-                # above it wrap round to the bottom.
-                m.d.comb += exp_step.eq(1)
-                m.d.sync += [z.eq(Cat(z[1:], z[0])), lead.eq(lead - 1)]
-                with m.If(lead == 0):
-                    m.d.sync += [carry.eq(0), sticky.eq(0)]
+                # Rotating right (leading one's position + 1) times brings the leading one to
+                # the top; the zeros above it wrap round to the bottom.
+                m.d.sync += [z.eq(Cat(z[1:], z[0])), k.eq(k + 1)]
+                with m.If(k_shift == shift):
+                    m.d.sync += [k.eq(0), carry.eq(0), sticky.eq(0)]
                     m.next = "ROUND" if fmt.rounding == "nearest_even" else "CHECK"
             with m.State("ROUND"):
                 # One more rotation: bits 0-2 are sticky, bit 3 the guard, and from bit 4 (the
@@ -379,7 +377,7 @@ class FloatAdd(wiring.Component):
                 with m.If(k == 3):
                     m.d.sync += guard.eq(z[0])
                 with m.If(last):
-                    m.d.comb += exp_step.eq(c_out)  # 1.11..1 rounded up to 10.00..0
+                    m.d.sync += round_carry.eq(c_out)   # 1.11..1 rounded up to 10.00..0
                     m.d.sync += k.eq(0)
                     m.next = "CHECK"
             with m.State("CHECK"):
