@@ -315,7 +315,9 @@ class FloatAdd(wiring.Component):
                 with m.If(self.i.valid):
                     m.d.sync += [
                         x.eq(Cat(Const(0, 3), a_mant)), y.eq(Cat(Const(0, 3), b_mant)),
-                        d.eq(Mux(diff < 0, -diff, diff)), x_small.eq(diff < 0),
+                        # |diff| as one's complement plus one, on one carry chain
+                        d.eq((diff ^ diff[-1].replicate(len(diff))) + diff[-1]),
+                        x_small.eq(diff[-1]),
                         big_exp.eq(Mux(diff < 0, b.exp, a.exp)), round_carry.eq(0),
                         sub.eq(a.sign ^ b_sign), carry.eq(a.sign ^ b_sign),
                         # z = a - b: the sign of a, flipped if the difference is negative.
