@@ -309,7 +309,7 @@ class FloatAdd(wiring.Component):
         exp = Signal(signed(fmt.exp_bits + 2))
         m.d.comb += exp.eq(big_exp + shift + round_carry)
 
-        with m.FSM():
+        with m.FSM() as fsm:
             with m.State("IDLE"):
                 m.d.comb += self.i.ready.eq(1)
                 with m.If(self.i.valid):
@@ -366,7 +366,7 @@ class FloatAdd(wiring.Component):
                 # the top; the zeros above it wrap round to the bottom.
                 m.d.sync += [z.eq(Cat(z[1:], z[0])), k.eq(k + 1)]
                 with m.If(k_shift == shift):
-                    m.d.sync += [k.eq(0), carry.eq(0), sticky.eq(0)]
+                    m.d.sync += [k.eq(0), carry.eq(0), guard.eq(0), sticky.eq(0)]
                     m.next = "ROUND" if fmt.rounding == "nearest_even" else "CHECK"
             with m.State("ROUND"):
                 # One more rotation: bits 0-2 are sticky, bit 3 the guard, and from bit 4 (the
@@ -374,10 +374,8 @@ class FloatAdd(wiring.Component):
                 c_in = Mux(k == 4, guard & (sticky | z[0]), carry)
                 c_out = z[0] & c_in
                 m.d.sync += [z.eq(Cat(z[1:], z[0] ^ c_in)), carry.eq(c_out), k.eq(k + 1)]
-                with m.If(k < 3):
-                    m.d.sync += sticky.eq(sticky | z[0])
-                with m.If(k == 3):
-                    m.d.sync += guard.eq(z[0])
+                with m.If(k < 4):               # bits 0-3 pass through guard into sticky
+                    m.d.sync += [guard.eq(z[0]), sticky.eq(sticky | guard)]
                 with m.If(last):
                     m.d.sync += round_carry.eq(c_out)   # 1.11..1 rounded up to 10.00..0
                     m.d.sync += k.eq(0)
@@ -398,6 +396,8 @@ class FloatAdd(wiring.Component):
                 m.d.comb += self.o.valid.eq(1)
                 with m.If(self.o.ready):
                     m.next = "IDLE"
+        # One-hot states decode in fewer LUTs than binary ones (Yosys and XST honour this).
+        fsm.state.attrs["fsm_encoding"] = "one-hot"
 
         zero = ~nonzero
         m.d.comb += [
