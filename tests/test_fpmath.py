@@ -155,7 +155,7 @@ def _fixed_vectors(fixed, rng, n):
 @pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
 def test_fixed_to_float_matches_model(fmt, fixed):
     rng = np.random.default_rng(fixed.width)
-    ints = _fixed_vectors(fixed, rng, 4000)
+    ints = _fixed_vectors(fixed, rng, N_RANDOM)
     dut = FixedToFloat(fixed, fmt)
     run = run_stream(dut, [int(v) & ((1 << fixed.width) - 1) for v in ints])
     want = _pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
@@ -170,10 +170,11 @@ def test_float_to_fixed_matches_model(fmt, fixed):
     corners = [w for c in corner_pairs(fmt) for w in c[1:]]
     # Words around the fixed range and its resolution, where saturation and rounding act.
     exps = rng.integers(max(1, fmt.bias - fixed.frac_bits - 3),
-                        min(fmt.max_exp, fmt.bias + fixed.int_bits + 2) + 1, 4000)
+                        min(fmt.max_exp, fmt.bias + fixed.int_bits + 2) + 1, N_RANDOM // 2)
     near = [word(fmt, int(rng.integers(2)), int(e), int(rng.integers(1 << fmt.frac_bits)))
             for e in exps]
-    words = np.array(corners + near + rng.integers(0, 1 << fmt.width, 2000).tolist(), np.uint64)
+    uniform = rng.integers(0, 1 << fmt.width, N_RANDOM // 2).tolist()
+    words = np.array(corners + near + uniform, np.uint64)
     dut = FloatToFixed(fmt, fixed)
     run = run_stream(dut, [int(w) for w in words])
     values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)

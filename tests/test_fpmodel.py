@@ -35,7 +35,7 @@ def _check(model_out, reference, a, b, what):
 
 @pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
 def test_add_sub_mul_exact(fmt):
-    a, b = _operands(fmt, 3000, seed=fmt.width)
+    a, b = _operands(fmt, 10_000, seed=fmt.width)
     _check(fpmodel.add(fmt, a, b, flags=True), lambda x, y: exact.add(fmt, x, y), a, b, "add")
     _check(fpmodel.sub(fmt, a, b, flags=True),
            lambda x, y: exact.add(fmt, x, y ^ (1 << (fmt.width - 1))), a, b, "sub")

@@ -10,7 +10,8 @@ from amaranth.back import verilog
 
 from gyrostab.blocks import BLOCKS
 from gyrostab.verilog import emit_verilog
-from hdl.fpmath import FloatFormat, FloatAdd, FloatMul
+from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFloat,
+                        FloatToFixed)
 from sim import fpmodel
 from vectors import corner_pairs, random_pairs
 
@@ -117,3 +118,26 @@ def test_icarus_matches_model(name, build, tmp_path):
     assert len(got) == len(want)
     bad = [k for k in range(len(want)) if got[k] != want[k]]
     assert not bad, f"{len(bad)} mismatches, first {hex(int(a[bad[0]]))} {hex(int(b[bad[0]]))}"
+
+
+@needs_iverilog
+def test_icarus_converters_match_model(tmp_path):
+    fmt, fixed = FloatFormat(6, 18), FixedFormat(4, 28)
+    rng = np.random.default_rng(12)
+    ints = rng.integers(fixed.min_int, fixed.max_int, 20_000, endpoint=True)
+    ints[:2] = fixed.min_int, fixed.max_int
+    n = fixed.width
+    (tmp_path / "to_float").mkdir()
+    got = _icarus_run(FixedToFloat(fixed, fmt), [int(v) & ((1 << n) - 1) for v in ints],
+                      n, fmt.width + 2, tmp_path / "to_float")
+    words, ov, uf = fpmodel.from_fixed(fmt, fixed, ints, flags=True)
+    assert got == [int(x) | int(o) << fmt.width | int(u) << (fmt.width + 1)
+                   for x, o, u in zip(words, ov, uf)]
+
+    words = rng.integers(0, 1 << fmt.width, 20_000, dtype=np.uint64)
+    (tmp_path / "to_fixed").mkdir()
+    got = _icarus_run(FloatToFixed(fmt, fixed), [int(w) for w in words], fmt.width, n + 1,
+                      tmp_path / "to_fixed")
+    values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
+    assert saturated.any()
+    assert got == [(int(v) & ((1 << n) - 1)) | int(s) << n for v, s in zip(values, saturated)]
