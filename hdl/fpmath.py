@@ -6,8 +6,9 @@ adder is "prohibitively large" (Table 3: 421 slices against 27 for a 25-bit fixe
 This module holds those units, parameterised by a :class:`~hdl.formats.FloatFormat`:
 
 * :class:`FloatAdd`, ``architecture="parallel"`` (the paper's: barrel alignment, add, leading-zero
-  normalisation, a 3-stage pipeline) or ``"iterative"`` (minimal area: one shift per cycle,
-  variable latency; the 150 000-cycle frame at 50 MHz and 333 Hz leaves ample time);
+  normalisation, a 3-stage pipeline) or ``"iterative"`` (minimal area: bit-serial, one bit per
+  cycle, at most ``6 (man_bits + 3) + 8`` cycles; the 150 000-cycle frame at 50 MHz and
+  333 Hz leaves ample time);
 * :class:`FloatMul`, one cycle, which at the default format uses exactly one MULT18X18;
 * :class:`FixedToFloat` and :class:`FloatToFixed`, converting signed fixed point (the rates in,
   the angles out) with the format's rounding, saturating.
@@ -25,7 +26,7 @@ largest magnitude) and ``underflow`` (a non-zero result flushed to zero), so a c
 or react to them; :class:`FloatToFixed` has ``saturated``.
 """
 
-from amaranth.hdl import Module, Signal, Const, Mux, Cat, signed, unsigned
+from amaranth.hdl import Module, Signal, Const, Mux, Cat, signed
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for
@@ -318,7 +319,7 @@ class FloatAdd(wiring.Component):
                         # |diff| as one's complement plus one, on one carry chain
                         d.eq((diff ^ diff[-1].replicate(len(diff))) + diff[-1]),
                         x_small.eq(diff[-1]),
-                        big_exp.eq(Mux(diff < 0, b.exp, a.exp)), round_carry.eq(0),
+                        big_exp.eq(Mux(diff[-1], b.exp, a.exp)), round_carry.eq(0),
                         sub.eq(a.sign ^ b_sign), carry.eq(a.sign ^ b_sign),
                         # z = a - b: the sign of a, flipped if the difference is negative.
                         sign.eq(a.sign), zsign.eq(a.sign & b_sign),

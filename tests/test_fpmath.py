@@ -1,8 +1,12 @@
 """The float units in pysim against the bit-accurate model: corner table, random vectors,
 latency, handshake, parameter errors."""
 
+import gc
+import warnings
+
 import numpy as np
 import pytest
+from amaranth.hdl import UnusedElaboratable
 
 from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFloat,
                         FloatToFixed, ADD_ARCHITECTURES)
@@ -187,18 +191,27 @@ def test_float_to_fixed_matches_model(fmt, fixed):
     assert set(run.latencies) == {dut.latency} == {1}
 
 
-@pytest.mark.filterwarnings("ignore::amaranth.hdl.UnusedElaboratable")
+def _rejection(build):
+    """The message of the error ``build()`` raises. The half-built component it leaves is
+    collected here, where its UnusedElaboratable warning is expected and silenced."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnusedElaboratable)
+        try:
+            build()
+        except (TypeError, ValueError) as error:
+            result = type(error), str(error)
+        else:
+            result = None
+        gc.collect()
+    return result
+
+
 def test_parameter_errors():
-    with pytest.raises(ValueError) as info:
-        FloatAdd(FloatFormat(), "serial")
-    assert str(info.value) == ("architecture must be one of 'parallel', 'iterative', "
-                               "not 'serial'")
-    with pytest.raises(TypeError) as info:
-        FloatMul((6, 18))
-    assert str(info.value) == "fmt must be a FloatFormat, not (6, 18)"
-    with pytest.raises(TypeError) as info:
-        FixedToFloat(16, FloatFormat())
-    assert str(info.value) == "fixed must be a FixedFormat, not 16"
-    with pytest.raises(TypeError) as info:
-        FloatToFixed("float", FixedFormat(2, 14))
-    assert str(info.value) == "fmt must be a FloatFormat, not 'float'"
+    assert _rejection(lambda: FloatAdd(FloatFormat(), "serial")) == (
+        ValueError, "architecture must be one of 'parallel', 'iterative', not 'serial'")
+    assert _rejection(lambda: FloatMul((6, 18))) == (
+        TypeError, "fmt must be a FloatFormat, not (6, 18)")
+    assert _rejection(lambda: FixedToFloat(16, FloatFormat())) == (
+        TypeError, "fixed must be a FixedFormat, not 16")
+    assert _rejection(lambda: FloatToFixed("float", FixedFormat(2, 14))) == (
+        TypeError, "fmt must be a FloatFormat, not 'float'")
