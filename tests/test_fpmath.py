@@ -12,23 +12,14 @@ from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFlo
                         FloatToFixed, ADD_ARCHITECTURES)
 from sim import fpmodel
 from streams import run_stream
-from vectors import corner_pairs, random_pairs, word, neg
+from vectors import (corner_pairs, random_pairs, word, pack_operands, pack_results,
+                     model_add)
 
 
 FORMATS = [FloatFormat(6, 18), FloatFormat(8, 24), FloatFormat(4, 8),
            FloatFormat(6, 18, "truncate")]
 IDS = [f.describe() for f in FORMATS]
 N_RANDOM = 10_000
-
-
-def _pack_operands(fmt, a, b, sub):
-    w = fmt.width
-    return [int(x) | int(y) << w | int(s) << 2 * w for x, y, s in zip(a, b, sub)]
-
-
-def _pack_results(fmt, words, ov, uf):
-    w = fmt.width
-    return [int(x) | int(o) << w | int(u) << (w + 1) for x, o, u in zip(words, ov, uf)]
 
 
 def _vectors(fmt, seed, n=N_RANDOM):
@@ -45,12 +36,6 @@ def _vectors(fmt, seed, n=N_RANDOM):
     return a, b, sub
 
 
-def _model_add(fmt, a, b, sub):
-    s = fpmodel.add(fmt, a, b, flags=True)
-    d = fpmodel.sub(fmt, a, b, flags=True)
-    return [np.where(sub == 1, y, x) for x, y in zip(s, d)]
-
-
 def _mismatches(got, want, a, b):
     bad = [k for k in range(len(want)) if got[k] != want[k]]
     return [(hex(int(a[k])), hex(int(b[k])), hex(got[k]), hex(want[k])) for k in bad[:5]], len(bad)
@@ -61,8 +46,8 @@ def _mismatches(got, want, a, b):
 def test_add_matches_model(fmt, arch):
     a, b, sub = _vectors(fmt, seed=fmt.width + len(arch))
     dut = FloatAdd(fmt, arch)
-    run = run_stream(dut, _pack_operands(fmt, a, b, sub), vcd_name=f"add_{arch}_{fmt.width}")
-    want = _pack_results(fmt, *_model_add(fmt, a, b, sub))
+    run = run_stream(dut, pack_operands(fmt, a, b, sub), vcd_name=f"add_{arch}_{fmt.width}")
+    want = pack_results(fmt, *model_add(fmt, a, b, sub))
     first, count = _mismatches(run.outputs, want, a, b)
     assert count == 0, f"{count} mismatches, first: {first}"
     if dut.pipelined:
@@ -75,8 +60,8 @@ def test_add_matches_model(fmt, arch):
 def test_mul_matches_model(fmt):
     a, b, sub = _vectors(fmt, seed=fmt.width + 100)
     dut = FloatMul(fmt)
-    run = run_stream(dut, _pack_operands(fmt, a, b, sub), vcd_name=f"mul_{fmt.width}")
-    want = _pack_results(fmt, *fpmodel.mul(fmt, a, b, flags=True))
+    run = run_stream(dut, pack_operands(fmt, a, b, sub), vcd_name=f"mul_{fmt.width}")
+    want = pack_results(fmt, *fpmodel.mul(fmt, a, b, flags=True))
     first, count = _mismatches(run.outputs, want, a, b)
     assert count == 0, f"{count} mismatches, first: {first}"
     assert set(run.latencies) == {1}
@@ -101,7 +86,7 @@ def test_iterative_latency_table():
         (mx, mx, 0, W + 4 + (W + 1) + rnd + (W + 1)),             # forced: saturated
     ]
     dut = FloatAdd(fmt, "iterative")
-    run = run_stream(dut, _pack_operands(fmt, *zip(*[c[:3] for c in cases])))
+    run = run_stream(dut, pack_operands(fmt, *zip(*[c[:3] for c in cases])))
     assert run.latencies == [c[3] for c in cases]
     assert max(c[3] for c in cases) <= dut.latency == 6 * W + 8
 
@@ -116,10 +101,10 @@ def test_handshake_gaps_and_backpressure(name, build):
     fmt = FloatFormat(6, 18)
     a, b, sub = _vectors(fmt, seed=7, n=1500)
     dut = build(fmt)
-    run = run_stream(dut, _pack_operands(fmt, a, b, sub), valid_prob=0.5, ready_prob=0.4,
+    run = run_stream(dut, pack_operands(fmt, a, b, sub), valid_prob=0.5, ready_prob=0.4,
                      seed=3, vcd_name=f"handshake_{name}")
-    model = _model_add(fmt, a, b, sub) if name != "mul" else fpmodel.mul(fmt, a, b, flags=True)
-    assert run.outputs == _pack_results(fmt, *model)     # none lost, duplicated or reordered
+    model = model_add(fmt, a, b, sub) if name != "mul" else fpmodel.mul(fmt, a, b, flags=True)
+    assert run.outputs == pack_results(fmt, *model)     # none lost, duplicated or reordered
 
 
 @pytest.mark.parametrize("name, build", UNITS[::2], ids=[u[0] for u in UNITS[::2]])
@@ -127,7 +112,7 @@ def test_pipelined_units_take_one_operation_per_cycle(name, build):
     fmt = FloatFormat(6, 18)
     a, b, sub = _vectors(fmt, seed=8, n=500)
     dut = build(fmt)
-    run = run_stream(dut, _pack_operands(fmt, a, b, sub))
+    run = run_stream(dut, pack_operands(fmt, a, b, sub))
     assert run.cycles == len(a) + dut.latency
 
 
@@ -135,8 +120,8 @@ def test_iterative_holds_its_result_until_taken():
     fmt = FloatFormat(4, 8)
     a, b, sub = _vectors(fmt, seed=9, n=300)
     dut = FloatAdd(fmt, "iterative")
-    run = run_stream(dut, _pack_operands(fmt, a, b, sub), ready_prob=0.1, seed=1)
-    assert run.outputs == _pack_results(fmt, *_model_add(fmt, a, b, sub))
+    run = run_stream(dut, pack_operands(fmt, a, b, sub), ready_prob=0.1, seed=1)
+    assert run.outputs == pack_results(fmt, *model_add(fmt, a, b, sub))
 
 
 CONVERSIONS = [
@@ -162,7 +147,7 @@ def test_fixed_to_float_matches_model(fmt, fixed):
     ints = _fixed_vectors(fixed, rng, N_RANDOM)
     dut = FixedToFloat(fixed, fmt)
     run = run_stream(dut, [int(v) & ((1 << fixed.width) - 1) for v in ints])
-    want = _pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
+    want = pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
     first, count = _mismatches(run.outputs, want, ints, ints)
     assert count == 0, f"{count} mismatches, first: {first}"
     assert set(run.latencies) == {dut.latency} == {1}

@@ -13,7 +13,7 @@ from gyrostab.verilog import emit_verilog
 from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFloat,
                         FloatToFixed)
 from sim import fpmodel
-from vectors import corner_pairs, random_pairs
+from vectors import corner_pairs, random_pairs, pack_operands, pack_results, model_add
 
 
 IVERILOG = shutil.which("iverilog")
@@ -106,15 +106,9 @@ def test_icarus_matches_model(name, build, tmp_path):
     b = np.concatenate([[c[2] for c in corners], rb]).astype(np.uint64)
     sub = rng.integers(0, 2, len(a)) if name != "mul" else np.zeros(len(a), int)
     w = fmt.width
-    inputs = [int(x) | int(y) << w | int(s) << 2 * w for x, y, s in zip(a, b, sub)]
-    got = _icarus_run(build(fmt), inputs, 2 * w + 1, w + 2, tmp_path)
-    if name == "mul":
-        words, ov, uf = fpmodel.mul(fmt, a, b, flags=True)
-    else:
-        plus = fpmodel.add(fmt, a, b, flags=True)
-        minus = fpmodel.sub(fmt, a, b, flags=True)
-        words, ov, uf = (np.where(sub == 1, m, p) for p, m in zip(plus, minus))
-    want = [int(x) | int(o) << w | int(u) << (w + 1) for x, o, u in zip(words, ov, uf)]
+    got = _icarus_run(build(fmt), pack_operands(fmt, a, b, sub), 2 * w + 1, w + 2, tmp_path)
+    model = fpmodel.mul(fmt, a, b, flags=True) if name == "mul" else model_add(fmt, a, b, sub)
+    want = pack_results(fmt, *model)
     assert len(got) == len(want)
     bad = [k for k in range(len(want)) if got[k] != want[k]]
     assert not bad, f"{len(bad)} mismatches, first {hex(int(a[bad[0]]))} {hex(int(b[bad[0]]))}"
@@ -130,9 +124,7 @@ def test_icarus_converters_match_model(tmp_path):
     (tmp_path / "to_float").mkdir()
     got = _icarus_run(FixedToFloat(fixed, fmt), [int(v) & ((1 << n) - 1) for v in ints],
                       n, fmt.width + 2, tmp_path / "to_float")
-    words, ov, uf = fpmodel.from_fixed(fmt, fixed, ints, flags=True)
-    assert got == [int(x) | int(o) << fmt.width | int(u) << (fmt.width + 1)
-                   for x, o, u in zip(words, ov, uf)]
+    assert got == pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
 
     words = rng.integers(0, 1 << fmt.width, 20_000, dtype=np.uint64)
     (tmp_path / "to_fixed").mkdir()

@@ -85,3 +85,23 @@ def random_pairs(fmt, n, rng):
     flip = rng.integers(0, 1 << min(fmt.frac_bits + 3, fmt.width - 1), n).astype(np.uint64)
     b = np.where(near, a ^ flip, b)
     return a, b
+
+
+def pack_operands(fmt, a, b, sub):
+    """Packed :func:`hdl.fpmath.operands_layout` payloads."""
+    w = fmt.width
+    return [int(x) | int(y) << w | int(s) << 2 * w for x, y, s in zip(a, b, sub)]
+
+
+def pack_results(fmt, words, ov, uf):
+    """Packed :func:`hdl.fpmath.result_layout` payloads."""
+    w = fmt.width
+    return [int(x) | int(o) << w | int(u) << (w + 1) for x, o, u in zip(words, ov, uf)]
+
+
+def model_add(fmt, a, b, sub):
+    """The model's ``a + b``, or ``a - b`` where ``sub``, with flags."""
+    from sim import fpmodel
+    plus = fpmodel.add(fmt, a, b, flags=True)
+    minus = fpmodel.sub(fmt, a, b, flags=True)
+    return [np.where(sub == 1, m, p) for p, m in zip(plus, minus)]
