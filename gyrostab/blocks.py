@@ -41,7 +41,8 @@ _PAPER_FMT = FloatFormat(6, 18)         # "Calculating Attitude": 6-bit exponent
 # The rate and angle fixed-point formats arrive with the attitude core; this one is a
 # representative converter for the report: a 16-bit raw gyro count word (GX1 protocol).
 _RATE_FIXED = FixedFormat(16, 0)
-_ANGLE_FIXED = FixedFormat(2, 14)       # "angular precision ... beyond 14 bits will have no impact"
+# Control Loop: "angular precision, in radians, beyond 14 bits will have no impact".
+_ANGLE_FIXED = FixedFormat(2, 14)
 
 
 def _fmt_params(fmt):

@@ -28,8 +28,9 @@ from . import __version__
 from .blocks import BLOCKS
 
 
-__all__ = ["DEVICES", "YOSYS_SCRIPT", "Resources", "count_resources", "synthesize",
-           "run_report", "render_markdown", "readme_table"]
+__all__ = ["DEVICES", "SYNTH_COMMAND", "YOSYS_SCRIPT", "Resources", "count_resources",
+           "synthesize", "run_report", "render_markdown", "readme_table", "update_readme",
+           "write_report"]
 
 
 #: Spartan-3 parts of the Digilent starter board: (slices, MULT18X18s), Xilinx DS099 Table 1.
@@ -166,11 +167,6 @@ def run_report(workdir, blocks=BLOCKS, jobs=2):
     }
 
 
-def _paper_cell(entry, key):
-    paper = entry["paper"]
-    return "" if paper is None else str(paper[key])
-
-
 def _target_cell(entry):
     t = entry["target"]
     if t is None:
@@ -182,7 +178,8 @@ def _target_cell(entry):
 def readme_table(report):
     """The short results table of the README (block, slices, MULT18X18, cycles, paper)."""
     lines = [
-        "| block | slices (Yosys est.) | MULT18X18 | latency (cycles) | paper Table 3 slices / MULT | target |",
+        "| block | slices (Yosys est.) | MULT18X18 | latency (cycles) "
+        "| paper Table 3 slices / MULT | target |",
         "|---|---:|---:|---:|---|---|",
     ]
     for e in report["blocks"]:

@@ -71,7 +71,8 @@ def _round_pack(fmt, sign, mant, scale, sticky, zero_sign):
         q = q + (above | (tie & ((q & 1) == 1)))
     carry = q >> p                                        # rounding carried into a new bit
     q = q >> carry
-    exp = scale + shift + carry + (p - 1) + fmt.bias       # q * 2**(scale + shift) = 1.f * 2**..
+    # The value is q * 2**(scale + shift + carry) with q of man_bits bits: 1.f * 2**(exp - bias).
+    exp = scale + shift + carry + (p - 1) + fmt.bias
     is_zero = (mant == 0) & ~sticky
     overflow = ~is_zero & (exp > fmt.max_exp)
     underflow = ~is_zero & (exp < 1)

@@ -16,7 +16,8 @@ def value(fmt, word):
     frac = word & ((1 << fmt.frac_bits) - 1)
     if exp == 0:
         return Fraction(0)
-    mag = Fraction((1 << fmt.frac_bits) | frac, 1 << fmt.frac_bits) * Fraction(2) ** (exp - fmt.bias)
+    significand = Fraction((1 << fmt.frac_bits) | frac, 1 << fmt.frac_bits)
+    mag = significand * Fraction(2) ** (exp - fmt.bias)
     return -mag if sign else mag
 
 
@@ -49,8 +50,11 @@ def round_exact(fmt, x, zero_sign=0):
     if field < 1:
         return s << (fmt.width - 1), False, True
     if field > fmt.max_exp:
-        return (s << (fmt.width - 1)) | (fmt.max_exp << fmt.frac_bits) | ((1 << fmt.frac_bits) - 1), True, False
-    return (s << (fmt.width - 1)) | (field << fmt.frac_bits) | (q - (1 << fmt.frac_bits)), False, False
+        field, q = fmt.max_exp, (1 << fmt.man_bits) - 1     # saturate
+        return (s << (fmt.width - 1)) | (field << fmt.frac_bits) | (q - (1 << fmt.frac_bits)), \
+            True, False
+    return (s << (fmt.width - 1)) | (field << fmt.frac_bits) | (q - (1 << fmt.frac_bits)), \
+        False, False
 
 
 def add(fmt, a, b):

@@ -2,8 +2,9 @@
 
 A stream unit is run with :func:`run_stream` on a list of packed input payloads; it returns
 a :class:`Run`: the packed output payloads in order, for each its latency (the clock edges from
-the input transfer to the first cycle its result was valid), and the cycles the whole run took. Random gaps on the input and back-pressure
-on the output exercise the handshake; VCDs are written when ``GYROSTAB_VCD`` is set.
+the input transfer to the first cycle its result was valid), and the cycles the whole run
+took. Random gaps on the input and back-pressure on the output exercise the handshake; VCDs
+are written (one per named run) into the folder named by ``GYROSTAB_VCD`` when it is set.
 """
 
 import os
