@@ -5,15 +5,25 @@ import os
 import sys
 
 
+def _blocks(args):
+    from .blocks import BLOCKS, block_by_name
+    try:
+        return [block_by_name(name) for name in args.block] if args.block else BLOCKS
+    except ValueError as error:
+        raise SystemExit(f"gyrostab {args.command}: {error}") from None
+
+
 def _verilog(args):
     from .verilog import emit_verilog
-    for path in emit_verilog(args.out):
+    for path in emit_verilog(args.out, _blocks(args)):
         print(path)
 
 
 def _report(args):
     from .report import run_report, write_report, update_readme, readme_table
-    report = run_report(os.path.join(args.out, "synth"), jobs=args.jobs)
+    if args.readme and args.block:
+        raise SystemExit("gyrostab report: --readme needs the whole report; drop --block")
+    report = run_report(os.path.join(args.out, "synth"), _blocks(args), jobs=args.jobs)
     write_report(report, args.out)
     if args.readme:
         update_readme(args.readme, report)
@@ -24,6 +34,11 @@ def _report(args):
 def _bench(args):
     from .bench import main
     main(args)
+
+
+def _add_block_option(parser):
+    parser.add_argument("--block", metavar="NAME", action="append", default=[],
+                        help="only this block; repeatable (default: every registered block)")
 
 
 def build_parser():
@@ -39,6 +54,7 @@ def build_parser():
                        description="Write Verilog of every registered block, one file each.")
     p.add_argument("--out", metavar="DIR", default="build/verilog",
                    help="output directory (default: %(default)s)")
+    _add_block_option(p)
     p.set_defaults(func=_verilog)
 
     p = sub.add_parser("report", formatter_class=formatter,
@@ -52,6 +68,7 @@ def build_parser():
     p.add_argument("--readme", metavar="FILE", default=None,
                    help="also refresh the results table between the markers in FILE "
                         "(default: %(default)s)")
+    _add_block_option(p)
     p.set_defaults(func=_report)
 
     p = sub.add_parser("bench", formatter_class=formatter,

@@ -86,3 +86,16 @@ def test_cli_help(argv, capsys):
     assert "usage: gyrostab" in out
     if argv:
         assert "(default: " in out
+
+
+def test_cli_verilog_of_one_block(tmp_path, capsys):
+    assert cli.main(["verilog", "--block", "float_mul", "--out", str(tmp_path)]) == 0
+    assert [p.name for p in tmp_path.iterdir()] == ["float_mul.v"]
+    assert capsys.readouterr().out.strip() == str(tmp_path / "float_mul.v")
+
+
+def test_cli_rejects_unknown_block(tmp_path):
+    with pytest.raises(SystemExit) as info:
+        cli.main(["verilog", "--block", "nope", "--out", str(tmp_path)])
+    assert str(info.value).startswith("gyrostab verilog: block must be one of float_add_parallel")
+    assert str(info.value).endswith("not 'nope'")
