@@ -1,16 +1,13 @@
 """The float units in pysim against the bit-accurate model: corner table, random vectors,
 latency, handshake, parameter errors."""
 
-import gc
-import warnings
-
 import numpy as np
 import pytest
-from amaranth.hdl import UnusedElaboratable
 
 from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFloat,
                         FloatToFixed, ADD_ARCHITECTURES)
 from sim import fpmodel
+from components import rejection
 from streams import run_stream
 from vectors import (corner_pairs, random_pairs, word, pack_operands, pack_results,
                      model_add)
@@ -176,27 +173,12 @@ def test_float_to_fixed_matches_model(fmt, fixed):
     assert set(run.latencies) == {dut.latency} == {1}
 
 
-def _rejection(build):
-    """The message of the error ``build()`` raises. The half-built component it leaves is
-    collected here, where its UnusedElaboratable warning is expected and silenced."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UnusedElaboratable)
-        try:
-            build()
-        except (TypeError, ValueError) as error:
-            result = type(error), str(error)
-        else:
-            result = None
-        gc.collect()
-    return result
-
-
 def test_parameter_errors():
-    assert _rejection(lambda: FloatAdd(FloatFormat(), "serial")) == (
+    assert rejection(lambda: FloatAdd(FloatFormat(), "serial")) == (
         ValueError, "architecture must be one of 'parallel', 'iterative', not 'serial'")
-    assert _rejection(lambda: FloatMul((6, 18))) == (
+    assert rejection(lambda: FloatMul((6, 18))) == (
         TypeError, "fmt must be a FloatFormat, not (6, 18)")
-    assert _rejection(lambda: FixedToFloat(16, FloatFormat())) == (
+    assert rejection(lambda: FixedToFloat(16, FloatFormat())) == (
         TypeError, "fixed must be a FixedFormat, not 16")
-    assert _rejection(lambda: FloatToFixed("float", FixedFormat(2, 14))) == (
+    assert rejection(lambda: FloatToFixed("float", FixedFormat(2, 14))) == (
         TypeError, "fmt must be a FloatFormat, not 'float'")

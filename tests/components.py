@@ -1,0 +1,22 @@
+"""Helpers for tests of component construction."""
+
+import gc
+import warnings
+
+from amaranth.hdl import UnusedElaboratable
+
+
+def rejection(build):
+    """``(type, message)`` of the error ``build()`` raises, or None. The half-built component
+    it leaves is collected here, where its UnusedElaboratable warning is expected and
+    silenced."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnusedElaboratable)
+        try:
+            build()
+        except (TypeError, ValueError) as error:
+            result = type(error), str(error)
+        else:
+            result = None
+        gc.collect()
+    return result
