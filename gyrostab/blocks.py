@@ -12,6 +12,7 @@ from typing import Callable, Optional
 
 from hdl.fpmath import FloatFormat, FloatAdd, FloatMul, FixedFormat, FixedToFloat, FloatToFixed
 from hdl.fixedref import FixedAdd, FixedMul
+from hdl.uart import UARTReceiver, UARTTransmitter, baud_divisor
 
 
 __all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name"]
@@ -45,6 +46,12 @@ _RATE_FIXED = FixedFormat(16, 0)
 _ANGLE_FIXED = FixedFormat(2, 14)
 
 
+# Hardware Implementation: "a system clock operating at 50 MHz"; 115200 baud carries the GX1's
+# 23-byte packets at 333 Hz (76.6 kbit/s).
+_CLK_FREQ, _BAUD = 50e6, 115200
+_DIVISOR = baud_divisor(_CLK_FREQ, _BAUD)
+
+
 def _fmt_params(fmt):
     return {"exp_bits": fmt.exp_bits, "man_bits": fmt.man_bits, "rounding": fmt.rounding}
 
@@ -71,6 +78,12 @@ BLOCKS = [
     Block("float_to_fixed", "Float to fixed (float to Q2.14)",
           lambda: FloatToFixed(_PAPER_FMT, _ANGLE_FIXED),
           {**_fmt_params(_PAPER_FMT), "fixed": _ANGLE_FIXED.describe()}),
+    Block("uart_rx", "UART receiver (8N1)",
+          lambda: UARTReceiver(_DIVISOR),
+          {"clk_freq": _CLK_FREQ, "baud": _BAUD, "divisor": _DIVISOR}),
+    Block("uart_tx", "UART transmitter (8N1)",
+          lambda: UARTTransmitter(_DIVISOR),
+          {"clk_freq": _CLK_FREQ, "baud": _BAUD, "divisor": _DIVISOR}),
     Block("fixed_add_25", "Fixed add, 25 bit (reference)",
           lambda: FixedAdd(25), {"width": 25},
           paper=PaperRow("Addition, fixed", 27, 0, 7.0)),         # Table 3

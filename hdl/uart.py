@@ -1,0 +1,212 @@
+"""8N1 asynchronous serial receiver and transmitter for the 3DM-GX1's RS-232 link.
+
+The paper's FPGA "establishes serial port communications" with the sensor ("Inertial
+Interface"); this is that port, below the GX1 protocol of :mod:`hdl.uart_gx1` (to come). Both
+directions run from one bit period of ``divisor`` clock cycles, computed and checked by
+:func:`baud_divisor` from the clock frequency and the baud rate.
+
+* :class:`UARTReceiver` passes the pin through a two-stage synchroniser, validates the start
+  bit half a bit after the falling edge (shorter low glitches are ignored), samples every bit
+  in its middle, and delivers ``data`` with a ``frame_error`` flag (stop bit low) on a stream.
+  After a framing error it waits for the line to go idle (high) before it looks for the next
+  start bit, so a held-low line (a break) yields one error, not a byte per bit time. A byte
+  that completes while the previous one has not been taken is dropped and ``overrun`` pulses,
+  so that the parser above can count it.
+* :class:`UARTTransmitter` sends start bit, 8 data bits LSB first and a stop bit from a stream
+  of bytes, back to back: one byte per ``10 * divisor`` cycles.
+"""
+
+from amaranth.hdl import Module, Signal, Cat, Const
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.cdc import FFSynchronizer
+from amaranth.lib.wiring import In, Out
+
+from .formats import check_int
+
+
+__all__ = ["baud_divisor", "rx_layout", "UARTReceiver", "UARTTransmitter", "MIN_DIVISOR"]
+
+
+#: Smallest bit period, in clock cycles: the synchroniser delays the line by two cycles and the
+#: receiver samples half a period after the start edge, which leaves a margin only from 5 on.
+MIN_DIVISOR = 5
+#: Largest allowed mismatch between the requested baud rate and the one the divisor gives; an
+#: 8N1 frame tolerates about 5 % between both ends, so each end gets 2 %.
+BAUD_TOLERANCE = 0.02
+
+
+def baud_divisor(clk_freq, baud):
+    """Bit period in clock cycles, ``round(clk_freq / baud)``.
+
+    Raises
+    ------
+    TypeError
+        If ``clk_freq`` or ``baud`` is not a number.
+    ValueError
+        If either is not positive, if the period is shorter than :data:`MIN_DIVISOR` cycles, or
+        if the resulting baud rate is more than :data:`BAUD_TOLERANCE` off the requested one.
+    """
+    for name, value in (("clk_freq", clk_freq), ("baud", baud)):
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise TypeError(f"{name} must be a number, not {value!r}")
+        if not value > 0:
+            raise ValueError(f"{name} must be positive, not {value!r}")
+    divisor = round(clk_freq / baud)
+    if divisor < MIN_DIVISOR:
+        raise ValueError(f"clk_freq / baud must be at least {MIN_DIVISOR} to sample reliably, "
+                         f"not {clk_freq:g} / {baud:g} = {clk_freq / baud:.3g}")
+    error = abs(clk_freq / divisor - baud) / baud
+    if error > BAUD_TOLERANCE:
+        raise ValueError(f"baud {baud:g} is {100 * error:.2f} % off with clk_freq {clk_freq:g} "
+                         f"(divisor {divisor}); at most {100 * BAUD_TOLERANCE:g} % is allowed")
+    return divisor
+
+
+def rx_layout():
+    """Payload of the receiver's stream: the byte and whether its stop bit was low."""
+    return data.StructLayout({"data": 8, "frame_error": 1})
+
+
+class _BitTimer:
+    """A down-counter that strobes ``done`` when it reaches zero; ``start(n)`` reloads it so
+    that ``done`` comes ``n`` cycles later."""
+    def __init__(self, m, divisor):
+        self._m = m
+        self.count = Signal(range(divisor))
+        self.done = self.count == 0
+        with m.If(~self.done):
+            m.d.sync += self.count.eq(self.count - 1)
+
+    def start(self, cycles):
+        self._m.d.sync += self.count.eq(cycles - 1)
+
+
+class UARTReceiver(wiring.Component):
+    """8N1 receiver.
+
+    Parameters
+    ----------
+    divisor : int
+        Bit period in clock cycles (see :func:`baud_divisor`), at least :data:`MIN_DIVISOR`.
+
+    Members
+    -------
+    rx : ``In(1)``
+        The serial line, asynchronous to the clock, idle high.
+    o : ``Out(stream.Signature(rx_layout()))``
+        Received bytes, each held until taken.
+    overrun : ``Out(1)``
+        Pulses for one cycle when a byte is dropped because ``o`` still holds the previous one.
+    """
+    def __init__(self, divisor):
+        check_int("divisor", divisor, MIN_DIVISOR, 1 << 24)
+        self._divisor = divisor
+        super().__init__({
+            "rx": In(1, init=1),
+            "o": Out(stream.Signature(rx_layout())),
+            "overrun": Out(1),
+        })
+
+    @property
+    def divisor(self):
+        return self._divisor
+
+    def elaborate(self, platform):
+        m = Module()
+        line = Signal(init=1)
+        m.submodules.sync_rx = FFSynchronizer(self.rx, line, init=1)
+        timer = _BitTimer(m, self._divisor)
+        shreg = Signal(8)
+        bit = Signal(range(8))
+
+        with m.If(self.o.ready):
+            m.d.sync += self.o.valid.eq(0)
+
+        def deliver(frame_error):
+            with m.If(self.o.valid & ~self.o.ready):
+                m.d.comb += self.overrun.eq(1)
+            with m.Else():
+                m.d.sync += [
+                    self.o.valid.eq(1),
+                    self.o.payload.data.eq(shreg),
+                    self.o.payload.frame_error.eq(frame_error),
+                ]
+
+        with m.FSM():
+            with m.State("IDLE"):
+                with m.If(~line):
+                    timer.start(self._divisor // 2)
+                    m.next = "START"
+            with m.State("START"):
+                with m.If(timer.done):
+                    with m.If(~line):               # still low mid-bit: a real start bit
+                        timer.start(self._divisor)
+                        m.d.sync += bit.eq(0)
+                        m.next = "DATA"
+                    with m.Else():                  # a glitch
+                        m.next = "IDLE"
+            with m.State("DATA"):
+                with m.If(timer.done):
+                    timer.start(self._divisor)
+                    m.d.sync += [shreg.eq(Cat(shreg[1:], line)), bit.eq(bit + 1)]
+                    with m.If(bit == 7):
+                        m.next = "STOP"
+            with m.State("STOP"):
+                with m.If(timer.done):
+                    deliver(frame_error=~line)
+                    with m.If(line):
+                        m.next = "IDLE"
+                    with m.Else():
+                        m.next = "BREAK"
+            with m.State("BREAK"):
+                with m.If(line):
+                    m.next = "IDLE"
+        return m
+
+
+class UARTTransmitter(wiring.Component):
+    """8N1 transmitter.
+
+    Parameters
+    ----------
+    divisor : int
+        Bit period in clock cycles (see :func:`baud_divisor`), at least :data:`MIN_DIVISOR`.
+
+    Members
+    -------
+    i : ``In(stream.Signature(8))``
+        Bytes to send; one is taken whenever the previous frame has been sent.
+    tx : ``Out(1)``
+        The serial line, registered, idle high.
+    """
+    def __init__(self, divisor):
+        check_int("divisor", divisor, MIN_DIVISOR, 1 << 24)
+        self._divisor = divisor
+        super().__init__({
+            "i": In(stream.Signature(8)),
+            "tx": Out(1, init=1),
+        })
+
+    @property
+    def divisor(self):
+        return self._divisor
+
+    def elaborate(self, platform):
+        m = Module()
+        timer = _BitTimer(m, self._divisor)
+        frame = Signal(9)               # the bits still to send after the start bit, LSB first
+        left = Signal(range(10))
+        idle = timer.done & (left == 0)
+
+        m.d.comb += self.i.ready.eq(idle)
+        with m.If(idle & self.i.valid):
+            timer.start(self._divisor)
+            m.d.sync += [
+                self.tx.eq(0),                              # start bit
+                frame.eq(Cat(self.i.payload, Const(1, 1))),  # data, stop bit
+                left.eq(9),
+            ]
+        with m.Elif(timer.done & (left != 0)):
+            timer.start(self._divisor)
+            m.d.sync += [self.tx.eq(frame[0]), frame.eq(frame >> 1), left.eq(left - 1)]
+        return m
