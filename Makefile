@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed-stamp
 BUILD   ?= build
 JOBS    ?= 2
 
-.PHONY: all demo test verilog report bench clean distclean venv
+.PHONY: all demo test verilog report bench table2 clean distclean venv
 
 all: demo
 
@@ -33,6 +33,10 @@ verilog: $(STAMP)
 ## report: Yosys synth_xilinx -family xc3s resource report under build/report/
 report: $(STAMP)
 	$(BIN)/gyrostab report --out $(BUILD)/report
+
+## table2: the paper's Table 2 (rounding of the GX1 time scale factor)
+table2: $(STAMP)
+	$(BIN)/gyrostab table2
 
 ## bench: throughput benchmarks (model operations per second)
 bench: $(STAMP)

@@ -3,6 +3,7 @@
 import argparse
 import os
 import sys
+from fractions import Fraction
 
 
 def _blocks(args):
@@ -29,6 +30,16 @@ def _report(args):
         update_readme(args.readme, report)
     print(readme_table(report), end="")
     print(f"written: {args.out}/resources.json {args.out}/resources.md")
+
+
+def _table2(args):
+    from sim.gx1 import table2
+    print("Table 2. Rounding error in the time scale factor "
+          f"(tick period {float(args.tick_period) * 1000:g} ms)")
+    print("length (bits)  value (ms)  error (%)")
+    for bits, value_ms, error_pct in table2(range(args.min_bits, args.max_bits + 1),
+                                            args.tick_period):
+        print(f"{bits:13d}  {value_ms:10.2f}  {error_pct:9.2f}")
 
 
 def _bench(args):
@@ -70,6 +81,18 @@ def build_parser():
                         "(default: %(default)s)")
     _add_block_option(p)
     p.set_defaults(func=_report)
+
+    p = sub.add_parser("table2", formatter_class=formatter,
+                       help="print the paper's Table 2 (time scale rounding)",
+                       description="Rounding error of the GX1 tick period held with a given "
+                                   "number of fraction bits (the paper's Table 2).")
+    p.add_argument("--tick-period", metavar="SECONDS", type=Fraction, default="0.003",
+                   help="sensor timer tick period (default: %(default)s, the paper's)")
+    p.add_argument("--min-bits", metavar="N", type=int, default=8,
+                   help="shortest word length (default: %(default)s)")
+    p.add_argument("--max-bits", metavar="N", type=int, default=16,
+                   help="longest word length (default: %(default)s)")
+    p.set_defaults(func=_table2)
 
     p = sub.add_parser("bench", formatter_class=formatter,
                        help="measure model and simulator throughput",
