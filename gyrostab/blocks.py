@@ -13,6 +13,7 @@ from typing import Callable, Optional
 from hdl.fpmath import FloatFormat, FloatAdd, FloatMul, FixedFormat, FixedToFloat, FloatToFixed
 from hdl.fixedref import FixedAdd, FixedMul
 from hdl.uart import UARTReceiver, UARTTransmitter, baud_divisor
+from hdl.uart_gx1 import GX1PacketParser
 
 
 __all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name"]
@@ -84,6 +85,9 @@ BLOCKS = [
     Block("uart_tx", "UART transmitter (8N1)",
           lambda: UARTTransmitter(_DIVISOR),
           {"clk_freq": _CLK_FREQ, "baud": _BAUD, "divisor": _DIVISOR}),
+    Block("gx1_parser", "GX1 packet parser (resync, counters)",
+          lambda: GX1PacketParser(0x03),            # 0x03: instantaneous vectors (paper)
+          {"header": "0x03", "depth": 64, "counter_bits": 16}),
     Block("fixed_add_25", "Fixed add, 25 bit (reference)",
           lambda: FixedAdd(25), {"width": 25},
           paper=PaperRow("Addition, fixed", 27, 0, 7.0)),         # Table 3

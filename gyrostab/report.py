@@ -8,9 +8,9 @@ MUXF5, one wider MUXF (F6/F7/F8) and a two-bit carry chain, so a design needs at
     slices >= max(ceil(LUT / 2), ceil(FF / 2), MUXF5, MUXF6 + MUXF7 + MUXF8, ceil(MUXCY / 2))
 
 and that lower bound is what the report calls "slices". LUT counts every LUT-sized cell (LUT1-4,
-INV, SRL16, RAM16). Synthesis runs with ``-nowidelut``: ABC's default depth-oriented mapping
-into MUXF5-F8 "wide LUTs" doubled the LUT count of these blocks, and area is what the paper's
-Table 3 compares.
+INV, SRL16, RAM16). Synthesis flattens the hierarchy (synchronisers are submodules) and runs
+with ``-nowidelut``: ABC's default depth-oriented mapping into MUXF5-F8 "wide LUTs" doubled the
+LUT count of these blocks, and area is what the paper's Table 3 compares.
 """
 
 import json
@@ -38,7 +38,7 @@ __all__ = ["DEVICES", "SYNTH_COMMAND", "YOSYS_SCRIPT", "Resources", "count_resou
 #: multipliers" (Calculating Attitude).
 DEVICES = {"XC3S200": (1920, 12), "XC3S1000": (7680, 24)}
 
-SYNTH_COMMAND = "synth_xilinx -family xc3s -noiopad -noclkbuf -nowidelut"
+SYNTH_COMMAND = "synth_xilinx -family xc3s -flatten -noiopad -noclkbuf -nowidelut"
 YOSYS_SCRIPT = "read_rtlil {il}; " + SYNTH_COMMAND + " -top {top}; tee -q -o {json} stat -json"
 
 _LUT_CELLS = ("LUT1", "LUT2", "LUT3", "LUT4", "INV", "SRL16", "SRL16E", "RAM16X1S", "RAM16X1D")

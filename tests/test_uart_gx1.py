@@ -1,0 +1,132 @@
+"""The GX1 packet parser in pysim against the reference parser of :mod:`sim.gx1`, on clean
+streams and on ~10^4 packets corrupted in every way the fault kinds allow."""
+
+import random
+
+import pytest
+from amaranth.sim import Simulator
+
+from components import rejection
+from hdl.uart_gx1 import GX1PacketParser, WORDS
+from sim.gx1 import PACKET_LEN, Packet, ReferenceParser, encode_packet
+
+
+def random_packet(rng):
+    w = [rng.randrange(-32768, 32768) for _ in range(9)]
+    return Packet(0x03, tuple(w[0:3]), tuple(w[3:6]), tuple(w[6:9]), rng.randrange(65536))
+
+
+def corrupt(rng, packet_bytes, kind):
+    """One faulty rendering of a packet: ``(bytes, indices with a framing error)``."""
+    b = bytearray(packet_bytes)
+    where = rng.randrange(PACKET_LEN)
+    if kind == "flip":
+        b[where] ^= 1 << rng.randrange(8)
+    elif kind == "drop":
+        del b[where]
+    elif kind == "insert":
+        b.insert(where, rng.choice([0x03, rng.randrange(256)]))    # headers are likely too
+    elif kind == "garbage":
+        b[where:where] = bytes(rng.choice([0x03, rng.randrange(256)])
+                               for _ in range(rng.randrange(1, 30)))
+    elif kind == "frame":
+        return bytes(b), [where]
+    return bytes(b), []
+
+
+def run_parser(stream, frame_errors, *, ready_prob=1.0, seed=0, quiet=400):
+    """Feed ``stream`` to the gateware; return its packets (as word lists) and counters."""
+    dut = GX1PacketParser()
+    errors = set(frame_errors)
+    rng = random.Random(seed)
+    words, counts = [], {}
+
+    async def testbench(ctx):
+        index, idle, offered = 0, 0, None
+        always_ready = ready_prob >= 1
+        ctx.set(dut.o.ready, 1)
+        while idle < quiet:
+            if index != offered:            # drive only on change: pysim time is per call
+                offered = index
+                if index < len(stream):
+                    ctx.set(dut.i.valid, 1)
+                    ctx.set(dut.i.payload.as_value(), stream[index] | (index in errors) << 8)
+                else:
+                    ctx.set(dut.i.valid, 0)
+            if not always_ready:
+                ctx.set(dut.o.ready, rng.random() < ready_prob)
+            _, _, i_ready, o_valid, o_ready, word, word_index = await ctx.tick().sample(
+                dut.i.ready, dut.o.valid, dut.o.ready, dut.o.payload.word, dut.o.payload.index)
+            idle = idle + 1 if index >= len(stream) and not o_valid else 0
+            if index < len(stream) and i_ready:
+                index += 1
+            if o_valid and o_ready:
+                words.append((word_index, word))
+        for name in ("good", "checksum_errors", "framing_errors", "skipped"):
+            counts[name] = ctx.get(getattr(dut, name))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    sim.add_testbench(testbench)
+    sim.run()
+    assert [i for i, _ in words] == list(range(WORDS)) * (len(words) // WORDS)
+    return [[w for _, w in words[k:k + WORDS]] for k in range(0, len(words), WORDS)], counts
+
+
+def reference(stream, frame_errors):
+    parser = ReferenceParser()
+    packets = parser.feed_all(stream, frame_errors)
+    return [p.words for p in packets], vars(parser.counts)
+
+
+def test_clean_stream_with_backpressure():
+    rng = random.Random(1)
+    packets = [random_packet(rng) for _ in range(150)]
+    stream = b"\x55\x03\x00" + b"".join(map(encode_packet, packets))   # junk in front
+    got, counts = run_parser(stream, [], ready_prob=0.3, seed=2)
+    assert got == [p.words for p in packets]
+    assert (got, counts) == reference(stream, [])
+    assert counts["good"] == 150 and counts["checksum_errors"] + counts["skipped"] >= 1
+
+
+@pytest.mark.parametrize("kind", ["flip", "drop", "insert", "garbage", "frame"])
+def test_corrupted_packets_match_the_reference(kind, capsys):
+    rng = random.Random(kind)
+    stream, frame_errors, clean, damaged = bytearray(), [], [], []
+    for _ in range(2000):                   # 5 kinds x 2000: 10^4 corrupted packets
+        good = random_packet(rng)
+        clean.append(good.words)
+        stream += encode_packet(good)
+        bad = random_packet(rng)
+        damaged.append(bad.words)
+        data, errs = corrupt(rng, encode_packet(bad), kind)
+        frame_errors += [len(stream) + e for e in errs]
+        stream += data
+    last = random_packet(rng)               # one more clean packet closes the stream
+    clean.append(last.words)
+    stream += encode_packet(last)
+    got, counts = run_parser(bytes(stream), frame_errors)
+    want, want_counts = reference(bytes(stream), frame_errors)
+    assert got == want and counts == want_counts
+    # A damaged packet may still arrive whole (junk inserted before its header); anything
+    # else accepted is a false candidate whose checksum matched by chance. Only such a false
+    # accept can swallow the bytes of a clean packet.
+    intact = [w for w in got if w in damaged]
+    false = [w for w in got if w not in damaged and w not in clean]
+    missing = sum(1 for w in clean if w not in got)
+    assert missing <= 2 * len(false)
+    if kind in ("flip", "drop", "frame"):
+        assert not intact                   # these faults always break the packet
+    with capsys.disabled():
+        print(f"\n[{kind}] 2000 corrupted packets: {counts}; arrived intact: {len(intact)}; "
+              f"accepted with a valid checksum by chance: {len(false)}; clean packets lost: "
+              f"{missing}")
+
+
+def test_parameters():
+    assert rejection(lambda: GX1PacketParser(0x10)) == (
+        ValueError, "header must be 0x01, 0x02 or 0x03, not 16")
+    assert rejection(lambda: GX1PacketParser(depth=48)) == (
+        ValueError, "depth must be a power of two, not 48")
+    assert rejection(lambda: GX1PacketParser(depth=16)) == (
+        ValueError, "depth must be an integer between 32 and 65536, not 16")
