@@ -126,6 +126,19 @@ def test_receiver_overrun_drops_the_new_byte_and_pulses():
     assert got == [0]
 
 
+def feeder(tx, payload):
+    """A testbench handing ``payload`` to a transmitter as fast as it takes bytes, then waiting
+    for the last frame to leave the line."""
+    async def testbench(ctx):
+        for byte in payload:
+            ctx.set(tx.i.valid, 1)
+            ctx.set(tx.i.payload, byte)
+            await ctx.tick().until(tx.i.ready)
+        ctx.set(tx.i.valid, 0)
+        await ctx.tick().repeat(12 * tx.divisor)
+    return testbench
+
+
 def decode_line(samples, divisor):
     """``(start cycle, byte)`` of every frame in a cycle-by-cycle record of a TX line."""
     frames, t = [], 1
@@ -149,19 +162,11 @@ def test_transmitter_sends_back_to_back_frames(divisor):
     dut = UARTTransmitter(divisor)
     samples = []
 
-    async def feeder(ctx):
-        for byte in payload:
-            ctx.set(dut.i.valid, 1)
-            ctx.set(dut.i.payload, byte)
-            await ctx.tick().until(dut.i.ready)
-        ctx.set(dut.i.valid, 0)
-        await ctx.tick().repeat(12 * divisor)
-
     async def probe(ctx):
         async for _, _, tx in ctx.tick().sample(dut.tx):
             samples.append(tx)
 
-    simulate(dut, feeder, background=[probe])
+    simulate(dut, feeder(dut, payload), background=[probe])
     frames = decode_line(samples, divisor)
     assert [b for _, b in frames] == payload
     starts = [t for t, _ in frames]
@@ -177,16 +182,7 @@ def test_loopback():
     rng = random.Random(1)
     payload = [rng.randrange(256) for _ in range(100)]
     received = []
-
-    async def feeder(ctx):
-        for byte in payload:
-            ctx.set(tx.i.valid, 1)
-            ctx.set(tx.i.payload, byte)
-            await ctx.tick().until(tx.i.ready)
-        ctx.set(tx.i.valid, 0)
-        await ctx.tick().repeat(12 * divisor)
-
-    simulate(m, feeder, background=[collect(rx, received)])
+    simulate(m, feeder(tx, payload), background=[collect(rx, received)])
     assert received == [(b, 0) for b in payload]
 
 
