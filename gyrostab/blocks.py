@@ -13,7 +13,7 @@ from typing import Callable, Optional
 from hdl.fpmath import FloatFormat, FloatAdd, FloatMul, FixedFormat, FixedToFloat, FloatToFixed
 from hdl.fixedref import FixedAdd, FixedMul
 from hdl.uart import UARTReceiver, UARTTransmitter, baud_divisor
-from hdl.uart_gx1 import GX1PacketParser
+from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface
 
 
 __all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name"]
@@ -88,6 +88,10 @@ BLOCKS = [
     Block("gx1_parser", "GX1 packet parser (resync, counters)",
           lambda: GX1PacketParser(0x03),            # 0x03: instantaneous vectors (paper)
           {"header": "0x03", "depth": 64, "counter_bits": 16}),
+    Block("gx1_interface", "GX1 generic sensor interface (rates, dt)",
+          lambda: GX1SensorInterface(),
+          {"rate_frac_bits": 16, "gain_scale": 8500, "tick_period": "0.003",
+           "time_scale_bits": 10}),
     Block("fixed_add_25", "Fixed add, 25 bit (reference)",
           lambda: FixedAdd(25), {"width": 25},
           paper=PaperRow("Addition, fixed", 27, 0, 7.0)),         # Table 3

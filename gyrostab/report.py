@@ -10,7 +10,8 @@ MUXF5, one wider MUXF (F6/F7/F8) and a two-bit carry chain, so a design needs at
 and that lower bound is what the report calls "slices". LUT counts every LUT-sized cell (LUT1-4,
 INV, SRL16, RAM16). Synthesis flattens the hierarchy (synchronisers are submodules) and runs
 with ``-nowidelut``: ABC's default depth-oriented mapping into MUXF5-F8 "wide LUTs" doubled the
-LUT count of these blocks, and area is what the paper's Table 3 compares.
+LUT count of these blocks, and area is what the paper's Table 3 compares. Where YoWASP's ABC9
+aborts on a netlist, the LUTs are mapped by classic ABC instead and the report says so.
 """
 
 import json
@@ -40,6 +41,14 @@ DEVICES = {"XC3S200": (1920, 12), "XC3S1000": (7680, 24)}
 
 SYNTH_COMMAND = "synth_xilinx -family xc3s -flatten -noiopad -noclkbuf -nowidelut"
 YOSYS_SCRIPT = "read_rtlil {il}; " + SYNTH_COMMAND + " -top {top}; tee -q -o {json} stat -json"
+# The same flow with ABC9's LUT mapping (which YoWASP's ABC aborts on for some netlists) done
+# by classic ABC instead: the steps of synth_xilinx's map_luts label, with "abc -lut 4".
+FALLBACK_SCRIPT = (
+    "read_rtlil {il}; " + SYNTH_COMMAND + " -top {top} -run :map_luts; "
+    "opt_expr -mux_undef -noclkinv; abc -lut 4; clean; "
+    "techmap -map +/xilinx/lut_map.v -map +/xilinx/cells_map.v -D LUT_WIDTH=4; "
+    "xilinx_dffopt -lut4; opt_lut_ins -tech xilinx; "
+    + SYNTH_COMMAND + " -top {top} -run finalize:; tee -q -o {json} stat -json")
 
 _LUT_CELLS = ("LUT1", "LUT2", "LUT3", "LUT4", "INV", "SRL16", "SRL16E", "RAM16X1S", "RAM16X1D")
 
@@ -106,23 +115,28 @@ def _yosys_command():
 
 def synthesize(component, name, workdir):
     """Synthesise ``component`` as module ``name`` in ``workdir``; return its
-    :class:`Resources`. The RTLIL and Yosys's statistics stay in ``workdir``."""
+    :class:`Resources` and the LUT mapper used (``"abc9"``, or ``"abc"`` where ABC9 failed).
+    The RTLIL and Yosys's statistics stay in ``workdir``."""
     os.makedirs(workdir, exist_ok=True)
     il, stat = f"{name}.il", f"{name}.stat.json"
     with open(os.path.join(workdir, il), "w") as f:
         f.write(rtlil.convert(component, name=name))
-    # YoWASP tools see the working directory only, so paths are relative to it.
-    script = YOSYS_SCRIPT.format(il=il, top=name, json=stat)
-    proc = subprocess.run([_yosys_command(), "-q", "-p", script],
-                          capture_output=True, text=True, cwd=workdir)
-    if proc.returncode != 0:
-        raise RuntimeError(f"Yosys failed on {name}:\n{proc.stdout}\n{proc.stderr}")
-    with open(os.path.join(workdir, stat)) as f:
-        design = json.load(f)["design"]
-    return count_resources(design["num_cells_by_type"])
+    errors = []
+    for mapper, script in (("abc9", YOSYS_SCRIPT), ("abc", FALLBACK_SCRIPT)):
+        # YoWASP tools see the working directory only, so paths are relative to it.
+        proc = subprocess.run([_yosys_command(), "-q", "-p",
+                               script.format(il=il, top=name, json=stat)],
+                              capture_output=True, text=True, cwd=workdir)
+        if proc.returncode == 0:
+            with open(os.path.join(workdir, stat)) as f:
+                design = json.load(f)["design"]
+            return count_resources(design["num_cells_by_type"]), mapper
+        errors.append(f"[{mapper}] {proc.stdout}\n{proc.stderr}")
+    raise RuntimeError(f"Yosys failed on {name}:\n" + "\n".join(errors))
 
 
-def _entry(block, component, resources):
+def _entry(block, component, synthesised):
+    resources, mapper = synthesised
     entry = {
         "name": block.name,
         "title": block.title,
@@ -132,6 +146,7 @@ def _entry(block, component, resources):
         "cells": {k: v for k, v in asdict(resources).items() if k != "other"},
         "other_cells": resources.other,
         "luts": resources.luts,
+        "lut_mapper": mapper,
         "slices": resources.slices,
         "utilisation": {
             dev: {"slices_pct": round(100 * resources.slices / s, 1),
@@ -231,6 +246,10 @@ def render_markdown(report):
     devices = ", ".join(f"{d}: {v['slices']} slices, {v['mult18']} MULT18X18"
                         for d, v in report["devices"].items())
     out += ["", f"Devices: {devices}.", ""]
+    fallback = [e["title"] for e in report["blocks"] if e["lut_mapper"] != "abc9"]
+    if fallback:
+        out += ["LUT-mapped by classic ABC (`abc -lut 4`) because YoWASP's ABC9 aborted on them: "
+                + ", ".join(fallback) + ".", ""]
     others = {e["title"]: e["other_cells"] for e in report["blocks"] if e["other_cells"]}
     if others:
         out += ["Cells not counted in the columns above: "

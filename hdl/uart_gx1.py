@@ -2,8 +2,9 @@
 
 Paper, "Inertial Interface": the FPGA "places the sensor into a continuous data transfer mode,
 performs basic error checking, and then ... provides signal conversion". This module holds the
-error checking, :class:`GX1PacketParser`; the continuous-mode handshake, the conversions and the
-generic sensor interface are still to come (see the GX1 issue).
+error checking, :class:`GX1PacketParser`, and the signal conversion into the paper's generic
+sensor interface, :class:`GX1SensorInterface`; the continuous-mode handshake is still to come
+(see the GX1 issue).
 
 The parser's behaviour is that of :class:`sim.gx1.ReferenceParser`, decision for decision: it
 searches the received bytes for the header, takes the 23 bytes from there (3DM-GX1 Data
@@ -18,7 +19,9 @@ and handing out a packet 30 more, far less than the 230 bit times a packet takes
 the buffer applies back-pressure (``i.ready``) only if it fills.
 """
 
-from amaranth.hdl import Module, Signal, Cat, Const, Mux
+from fractions import Fraction
+
+from amaranth.hdl import Module, Signal, Cat, Const, Mux, signed
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
@@ -27,11 +30,68 @@ from .formats import check_int
 from .uart import rx_layout
 
 
-__all__ = ["PACKET_LEN", "WORDS", "word_layout", "GX1PacketParser"]
+__all__ = ["PACKET_LEN", "WORDS", "word_layout", "GX1PacketParser", "GX1SensorInterface",
+           "DEFAULT_TICK_PERIOD", "DEFAULT_GYRO_GAIN_SCALE", "tick_scale", "rate_scale"]
 
 
 PACKET_LEN = 23     # GX1 protocol: header, 9 vector words, timer word, checksum word
 WORDS = 10          # the words handed out: magnetometer, accelerometer, angular rate XYZ, ticks
+
+
+# Inertial Interface: "The time scale factor, 0.003 = 3/125 x 2**-3, however, cannot be
+# implemented without introducing rounding error" (Table 2). Public drivers state 6.5536 ms
+# per tick for the standard firmware, hence a parameter.
+DEFAULT_TICK_PERIOD = Fraction(3, 1000)
+
+
+def tick_scale(bits, tick_period=DEFAULT_TICK_PERIOD):
+    """The tick period held as an integer ``q`` of ``bits`` fraction bits (seconds =
+    ``q * 2**-bits``), rounded to nearest: ``(q, value in s, relative error)``, exactly.
+
+    Raises
+    ------
+    ValueError
+        If ``bits`` is not a positive integer, ``tick_period`` is not positive, or it rounds
+        to zero.
+    """
+    if not isinstance(bits, int) or isinstance(bits, bool) or bits < 1:
+        raise ValueError(f"bits must be a positive integer, not {bits!r}")
+    period = Fraction(tick_period)
+    if period <= 0:
+        raise ValueError(f"tick_period must be positive, not {tick_period!r}")
+    q = int(period * (1 << bits) + Fraction(1, 2))     # to nearest, ties up
+    if q == 0:
+        raise ValueError(f"tick_period {tick_period} rounds to 0 with {bits} fraction bits")
+    value = Fraction(q, 1 << bits)
+    return q, value, abs(value - period) / period
+
+
+# 3DM-GX1 protocol: angular rate (rad/s) = raw x GyroGainScale / 32 768 000; with the sensor's
+# GyroGainScale of 8500 that is the paper's 17 x 2**-16 ("Inertial Interface"). Some drivers
+# use 10000, hence a parameter.
+DEFAULT_GYRO_GAIN_SCALE = 8500
+_GAIN_DIVISOR = 32_768_000
+
+
+def rate_scale(frac_bits=16, gain_scale=DEFAULT_GYRO_GAIN_SCALE):
+    """The rate gain as an integer ``g`` of ``frac_bits`` fraction bits (rad/s per count =
+    ``g * 2**-frac_bits``), rounded to nearest: ``(g, relative error)``, exactly.
+
+    Raises
+    ------
+    ValueError
+        If ``frac_bits`` is not a positive integer, ``gain_scale`` is not positive, or the
+        gain rounds to zero.
+    """
+    if not isinstance(frac_bits, int) or isinstance(frac_bits, bool) or frac_bits < 1:
+        raise ValueError(f"frac_bits must be a positive integer, not {frac_bits!r}")
+    if not isinstance(gain_scale, int) or isinstance(gain_scale, bool) or gain_scale < 1:
+        raise ValueError(f"gain_scale must be a positive integer, not {gain_scale!r}")
+    exact = Fraction(gain_scale, _GAIN_DIVISOR)
+    g = int(exact * (1 << frac_bits) + Fraction(1, 2))     # to nearest, ties up
+    if g == 0:
+        raise ValueError(f"gain_scale {gain_scale} rounds to 0 with {frac_bits} fraction bits")
+    return g, abs(Fraction(g, 1 << frac_bits) - exact) / exact
 
 
 def word_layout():
@@ -187,4 +247,118 @@ class GX1PacketParser(wiring.Component):
                         consume(PACKET_LEN)
                     with m.Else():
                         m.next = "READ_HIGH"
+        return m
+
+
+# Word indices in a vector packet (GX1 protocol: magnetometer, accelerometer, rate, ticks).
+_RATE_X, _TICKS = 6, 9
+
+
+def _times(value, k):
+    """``value * k`` for a constant ``k > 0`` as shifts and adds, one per set bit of ``k``: the
+    gains here are small (17, 3), and a MULT18X18 each would be a waste of a scarce block."""
+    terms = [value << bit for bit in range(k.bit_length()) if k >> bit & 1]
+    total = terms[0]
+    for term in terms[1:]:
+        total = total + term
+    return total
+
+
+class GX1SensorInterface(wiring.Component):
+    """The paper's generic sensor interface ("Inertial Interface"): angular rates in rad/s,
+    the time since the last data set in seconds, and a flag when a new set is ready.
+
+    Both conversions are a multiplication by a constant integer (the paper's "simple
+    multiplication followed by a shift"; the shift is the fixed-point position):
+
+    * rate = raw x ``rate_gain``, with ``rate_frac_bits`` fraction bits, where
+      ``rate_gain = round(gain_scale / 32 768 000 x 2**rate_frac_bits)``: 17 at the defaults,
+      the paper's exact 17 x 2**-16 rad/s per count (:func:`sim.gx1.rate_scale`);
+    * dt = (ticks - previous ticks, modulo 2**16) x ``tick_scale``, with ``time_scale_bits``
+      fraction bits, where ``tick_scale = round(tick_period x 2**time_scale_bits)``: the
+      rounding of the paper's Table 2 (:func:`sim.gx1.tick_scale`). The first set after reset
+      has no previous one and reports dt = 0.
+
+    The rates are kept in fixed point, with all their fraction bits, for the bias summer (paper,
+    "Bias Compensation": "the bias and the corrected angular rates retain all fractional bits").
+
+    Parameters
+    ----------
+    rate_frac_bits : int
+        Fraction bits of the rates (default 16).
+    gain_scale : int
+        The sensor's GyroGainScale (default 8500; some drivers state 10000).
+    tick_period : Fraction or str
+        Seconds per timer tick (default 0.003, the paper's; public drivers state 6.5536 ms for
+        the standard firmware).
+    time_scale_bits : int
+        Fraction bits of the tick period and of dt (default 10: Table 2's 2.93 ms, 2.34 %).
+
+    Members
+    -------
+    i : ``In(stream.Signature(word_layout()))``
+        The parser's words; always ready.
+    rates : ``Out(ArrayLayout(signed(rate_width), 3))``
+        Angular rates X, Y, Z, ``rate_frac_bits`` fraction bits.
+    dt : ``Out(dt_width)``
+        Time since the last data set, ``time_scale_bits`` fraction bits.
+    new : ``Out(1)``
+        High for one cycle when ``rates`` and ``dt`` have been updated from a new packet.
+    """
+    def __init__(self, *, rate_frac_bits=16, gain_scale=DEFAULT_GYRO_GAIN_SCALE,
+                 tick_period=DEFAULT_TICK_PERIOD, time_scale_bits=10):
+        check_int("rate_frac_bits", rate_frac_bits, 1, 32)
+        check_int("time_scale_bits", time_scale_bits, 1, 32)
+        self._rate_gain, _ = rate_scale(rate_frac_bits, gain_scale)
+        self._tick_scale, _, _ = tick_scale(time_scale_bits, Fraction(tick_period))
+        self._rate_frac_bits = rate_frac_bits
+        self._time_scale_bits = time_scale_bits
+        rate_width = 16 + self._rate_gain.bit_length()
+        dt_width = 16 + self._tick_scale.bit_length()
+        super().__init__({
+            "i": In(stream.Signature(word_layout())),
+            "rates": Out(data.ArrayLayout(signed(rate_width), 3)),
+            "dt": Out(dt_width),
+            "new": Out(1),
+        })
+
+    @property
+    def rate_gain(self):
+        return self._rate_gain
+
+    @property
+    def tick_scale(self):
+        return self._tick_scale
+
+    @property
+    def rate_frac_bits(self):
+        return self._rate_frac_bits
+
+    @property
+    def time_scale_bits(self):
+        return self._time_scale_bits
+
+    def elaborate(self, platform):
+        m = Module()
+        word, index = self.i.payload.word, self.i.payload.index
+        raw = Signal(data.ArrayLayout(signed(16), 3))
+        last_ticks = Signal(16)
+        have_last = Signal()
+        delta = Signal(16)
+        m.d.comb += [self.i.ready.eq(1), delta.eq(word - last_ticks)]
+        m.d.sync += self.new.eq(0)
+        with m.If(self.i.valid):
+            for axis in range(3):
+                with m.If(index == _RATE_X + axis):
+                    m.d.sync += raw[axis].eq(word)
+            with m.If(index == _TICKS):
+                # The ticks word ends a packet: every field of the new set is in.
+                m.d.sync += [
+                    last_ticks.eq(word),
+                    have_last.eq(1),
+                    self.dt.eq(Mux(have_last, _times(delta, self._tick_scale), 0)),
+                    self.new.eq(1),
+                ]
+                for axis in range(3):
+                    m.d.sync += self.rates[axis].eq(_times(raw[axis], self._rate_gain))
         return m

@@ -18,12 +18,16 @@ from a rate source, fault injection); so far it holds the packet level.
 
 from collections import deque
 from dataclasses import dataclass, field
-from fractions import Fraction
+
+# The conversion constants are generator parameters, computed where the gateware is built.
+from hdl.uart_gx1 import (DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale,
+                          rate_scale)
 
 
 __all__ = ["PACKET_LEN", "VECTOR_COMMANDS", "INSTANTANEOUS_VECTORS", "Packet", "checksum",
            "encode_packet", "decode_packet", "ParserCounts", "ReferenceParser",
-           "DEFAULT_TICK_PERIOD", "tick_scale", "table2"]
+           "DEFAULT_TICK_PERIOD", "tick_scale", "table2", "DEFAULT_GYRO_GAIN_SCALE",
+           "rate_scale"]
 
 
 PACKET_LEN = 23                     # header, 9 vector words, timer word, checksum word
@@ -153,32 +157,6 @@ class ReferenceParser:
         for k, b in enumerate(data):
             out += self.feed(b, k in errors)
         return out
-
-
-# Inertial Interface: "The time scale factor, 0.003 = 3/125 x 2**-3, however, cannot be
-# implemented without introducing rounding error" (Table 2). Public drivers state 6.5536 ms
-# per tick for the standard firmware, hence a parameter.
-DEFAULT_TICK_PERIOD = Fraction(3, 1000)
-
-
-def tick_scale(bits, tick_period=DEFAULT_TICK_PERIOD):
-    """The tick period held as an integer ``q`` of ``bits`` fraction bits (seconds =
-    ``q * 2**-bits``), rounded to nearest: ``(q, value in s, relative error)``, exactly.
-
-    Raises
-    ------
-    ValueError
-        If ``bits`` is not a positive integer or ``tick_period`` is not positive.
-    """
-    if not isinstance(bits, int) or isinstance(bits, bool) or bits < 1:
-        raise ValueError(f"bits must be a positive integer, not {bits!r}")
-    period = Fraction(tick_period)
-    if period <= 0:
-        raise ValueError(f"tick_period must be positive, not {tick_period!r}")
-    scaled = period * (1 << bits)
-    q = int(scaled + Fraction(1, 2))            # the sensor's period is never a tie here
-    value = Fraction(q, 1 << bits)
-    return q, value, abs(value - period) / period
 
 
 def table2(bit_range=range(8, 17), tick_period=DEFAULT_TICK_PERIOD):

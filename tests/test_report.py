@@ -50,6 +50,8 @@ def test_float_multiplier_uses_exactly_one_mult18x18(report):
     # Table 3: the float multiply takes one 18x18 multiplier; the adders take none.
     entries = {e["name"]: e for e in report["blocks"]}
     assert entries["float_mul"]["cells"]["mult18"] == 1
+    for name in ("float_mul", "float_add_parallel", "float_add_iterative"):
+        assert entries[name]["lut_mapper"] == "abc9"        # the flow the figures quote
     assert entries["float_add_parallel"]["cells"]["mult18"] == 0
     assert entries["float_add_iterative"]["cells"]["mult18"] == 0
 

@@ -7,7 +7,7 @@ import pytest
 from amaranth.sim import Simulator
 
 from components import rejection
-from hdl.uart_gx1 import GX1PacketParser, WORDS
+from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, WORDS
 from sim.gx1 import PACKET_LEN, Packet, ReferenceParser, encode_packet
 
 
@@ -130,3 +130,74 @@ def test_parameters():
         ValueError, "depth must be a power of two, not 48")
     assert rejection(lambda: GX1PacketParser(depth=16)) == (
         ValueError, "depth must be an integer between 32 and 65536, not 16")
+
+
+def run_interface(dut, packets, gap_every=3):
+    """Feed the words of ``packets`` (with idle cycles between some); return, per ``new``
+    pulse, the rates and dt the interface showed."""
+    sets = []
+
+    async def testbench(ctx):
+        n = 0
+        for words in packets:
+            for index, word in enumerate(words):
+                ctx.set(dut.i.valid, 1)
+                ctx.set(dut.i.payload.word, word)
+                ctx.set(dut.i.payload.index, index)
+                await ctx.tick()
+                # ``new`` rises with the ticks word (index 9) and only then.
+                assert ctx.get(dut.new) == (index == WORDS - 1)
+                if index == WORDS - 1:
+                    sets.append(([ctx.get(dut.rates[a]) for a in range(3)], ctx.get(dut.dt)))
+                n += 1
+                if n % gap_every == 0:
+                    ctx.set(dut.i.valid, 0)
+                    await ctx.tick()
+                    assert ctx.get(dut.new) == 0
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    sim.add_testbench(testbench)
+    sim.run()
+    return sets
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"gain_scale": 10000, "time_scale_bits": 14},
+                                    {"rate_frac_bits": 20, "tick_period": "0.0065536"}])
+def test_sensor_interface_conversions(kwargs):
+    from fractions import Fraction
+    dut = GX1SensorInterface(**kwargs)
+    rng = random.Random(str(kwargs))
+    packets = [random_packet(rng) for _ in range(40)]
+    packets[5] = Packet(0x03, rate=(-32768, 32767, 0), ticks=65534)    # extremes, then wrap
+    packets[6] = Packet(0x03, rate=(1, -1, 2), ticks=3)
+    sets = run_interface(dut, [p.words for p in packets])
+    gain = Fraction(kwargs.get("gain_scale", 8500), 32_768_000)        # GX1 protocol
+    period = Fraction(kwargs.get("tick_period", "0.003"))
+    rate_lsb = Fraction(1, 1 << dut.rate_frac_bits)
+    dt_lsb = Fraction(1, 1 << dut.time_scale_bits)
+    for k, (p, (rates, dt)) in enumerate(zip(packets, sets)):
+        # Rates: exact here, since these gain scales are k x 2**-f for a small integer k.
+        assert [r * rate_lsb for r in rates] == [raw * gain for raw in p.rate]
+        if k == 0:
+            assert dt == 0                          # no previous set after reset
+        else:
+            delta = (p.ticks - packets[k - 1].ticks) % 65536
+            # dt carries the tick period rounded to time_scale_bits (Table 2): within half
+            # an LSB per tick of the exact delta x period.
+            assert abs(dt * dt_lsb - delta * period) <= delta * dt_lsb / 2
+            assert dt == delta * dut.tick_scale
+    assert sets[6][1] == 5 * dut.tick_scale     # 65534 -> 3 wraps round: 5 ticks
+
+
+def test_sensor_interface_defaults_are_the_papers():
+    dut = GX1SensorInterface()
+    assert dut.rate_gain == 17 and dut.rate_frac_bits == 16        # 17 x 2**-16 rad/s
+    assert (dut.tick_scale, dut.time_scale_bits) == (3, 10)         # Table 2: 2.93 ms
+
+
+def test_sensor_interface_parameters():
+    assert rejection(lambda: GX1SensorInterface(rate_frac_bits=2)) == (
+        ValueError, "gain_scale 8500 rounds to 0 with 2 fraction bits")
+    assert rejection(lambda: GX1SensorInterface(time_scale_bits=0)) == (
+        ValueError, "time_scale_bits must be an integer between 1 and 32, not 0")
