@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed-stamp
 BUILD   ?= build
 JOBS    ?= 2
 
-.PHONY: all demo test verilog report bench table2 clean distclean venv
+.PHONY: all demo test verilog report bench tables clean distclean venv
 
 all: demo
 
@@ -34,8 +34,8 @@ verilog: $(STAMP)
 report: $(STAMP)
 	$(BIN)/gyrostab report --out $(BUILD)/report
 
-## table2: the paper's Table 2 (rounding of the GX1 time scale factor)
-table2: $(STAMP)
+## tables: the paper's tables reproduced so far (Table 2: rounding of the GX1 time scale factor)
+tables: $(STAMP)
 	$(BIN)/gyrostab table2
 
 ## bench: throughput benchmarks (model operations per second)
