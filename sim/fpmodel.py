@@ -189,15 +189,12 @@ def to_fixed(fmt, fixed, words, *, flags=False):
     # Left shifts that would leave the fixed range saturate; clamp them before shifting.
     too_big = (mant != 0) & (_bit_length(mant) + shift > fixed.width)
     left = np.clip(shift, 0, 62 - fmt.man_bits)
-    right = np.clip(-shift, 0, 63)
-    q = np.where(shift >= 0, mant << left, mant >> np.minimum(right, 62))
-    q = np.where(right >= 63, 0, q)
+    # Right shifts beyond 62 drop all of a mantissa of at most 28 bits, as 62 does: clamp.
+    right = np.clip(-shift, 0, 62)
+    q = np.where(shift >= 0, mant << left, mant >> right)
     if fmt.rounding == "nearest_even":
-        r = np.minimum(right, 62)
-        dropped = np.where(shift < 0, mant & ((np.int64(1) << r) - 1), 0)
-        half = np.where(shift < 0, np.int64(1) << np.maximum(r - 1, 0), 0)
-        # For right >= 63 the whole mantissa is dropped and is below half an LSB.
-        dropped = np.where(right >= 63, 0, dropped)
+        dropped = np.where(shift < 0, mant & ((np.int64(1) << right) - 1), 0)
+        half = np.where(shift < 0, np.int64(1) << np.maximum(right - 1, 0), 0)
         up = (shift < 0) & ((dropped > half) | ((dropped == half) & ((q & 1) == 1)))
         q = q + up
     limit = np.where(sign == 1, -fixed.min_int, fixed.max_int)
