@@ -30,12 +30,23 @@ from .formats import check_int
 from .uart import rx_layout
 
 
-__all__ = ["PACKET_LEN", "WORDS", "word_layout", "GX1PacketParser", "GX1SensorInterface",
+__all__ = ["PACKET_LEN", "WORDS", "VECTOR_COMMANDS", "INSTANTANEOUS_VECTORS", "check_header",
+           "word_layout", "GX1PacketParser", "GX1SensorInterface",
            "DEFAULT_TICK_PERIOD", "DEFAULT_GYRO_GAIN_SCALE", "tick_scale", "rate_scale"]
 
 
 PACKET_LEN = 23     # GX1 protocol: header, 9 vector words, timer word, checksum word
 WORDS = 10          # the words handed out: magnetometer, accelerometer, angular rate XYZ, ticks
+# GX1 protocol: 0x01 raw sensor bits, 0x02 gyro-stabilised vectors, 0x03 instantaneous vectors.
+VECTOR_COMMANDS = (0x01, 0x02, 0x03)
+INSTANTANEOUS_VECTORS = 0x03        # the paper's choice: rates not blended by the sensor
+
+
+def check_header(header):
+    """Raise :exc:`ValueError` unless ``header`` is one of :data:`VECTOR_COMMANDS`."""
+    if header not in VECTOR_COMMANDS:
+        raise ValueError("header must be one of "
+                         f"{', '.join(f'{c:#04x}' for c in VECTOR_COMMANDS)}, not {header!r}")
 
 
 # Inertial Interface: "The time scale factor, 0.003 = 3/125 x 2**-3, however, cannot be
@@ -123,9 +134,8 @@ class GX1PacketParser(wiring.Component):
         Packets accepted; candidates rejected for their checksum; candidates rejected for a
         framing error in one of their bytes; bytes dropped while searching for a header.
     """
-    def __init__(self, header=0x03, *, depth=64, counter_bits=16):
-        if header not in (0x01, 0x02, 0x03):
-            raise ValueError(f"header must be 0x01, 0x02 or 0x03, not {header!r}")
+    def __init__(self, header=INSTANTANEOUS_VECTORS, *, depth=64, counter_bits=16):
+        check_header(header)
         check_int("depth", depth, 32, 1 << 16)
         if depth & (depth - 1):
             raise ValueError(f"depth must be a power of two, not {depth}")

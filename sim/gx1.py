@@ -19,20 +19,15 @@ from a rate source, fault injection); so far it holds the packet level.
 from collections import deque
 from dataclasses import dataclass, field
 
-# The conversion constants are generator parameters, computed where the gateware is built.
-from hdl.uart_gx1 import (DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale,
-                          rate_scale)
+# Protocol constants and the conversion constants (generator parameters) live with the gateware.
+from hdl.uart_gx1 import (PACKET_LEN, VECTOR_COMMANDS, INSTANTANEOUS_VECTORS, check_header,
+                          DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale, rate_scale)
 
 
 __all__ = ["PACKET_LEN", "VECTOR_COMMANDS", "INSTANTANEOUS_VECTORS", "Packet", "checksum",
            "encode_packet", "decode_packet", "ParserCounts", "ReferenceParser",
            "DEFAULT_TICK_PERIOD", "tick_scale", "table2", "DEFAULT_GYRO_GAIN_SCALE",
            "rate_scale"]
-
-
-PACKET_LEN = 23                     # header, 9 vector words, timer word, checksum word
-VECTOR_COMMANDS = (0x01, 0x02, 0x03)
-INSTANTANEOUS_VECTORS = 0x03        # the paper's choice: rates not blended by the sensor
 
 
 def _check_words(name, words, count, signed):
@@ -52,9 +47,7 @@ class Packet:
     ticks: int = 0
 
     def __post_init__(self):
-        if self.header not in VECTOR_COMMANDS:
-            raise ValueError(f"header must be one of {', '.join(map(hex, VECTOR_COMMANDS))}, "
-                             f"not {self.header!r}")
+        check_header(self.header)
         for name in ("mag", "accel", "rate"):
             _check_words(name, tuple(getattr(self, name)), 3, signed=True)
         _check_words("ticks", (self.ticks,), 1, signed=False)
@@ -121,9 +114,7 @@ class ReferenceParser:
     counts: ParserCounts = field(default_factory=ParserCounts)
 
     def __post_init__(self):
-        if self.header not in VECTOR_COMMANDS:
-            raise ValueError(f"header must be one of {', '.join(map(hex, VECTOR_COMMANDS))}, "
-                             f"not {self.header!r}")
+        check_header(self.header)
         self._window = deque()          # (byte, frame_error), from a header on
 
     def feed(self, byte, frame_error=False):

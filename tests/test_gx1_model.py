@@ -10,12 +10,7 @@ from components import rejection
 from gyrostab import cli
 from sim.gx1 import (PACKET_LEN, Packet, ReferenceParser, checksum, decode_packet,
                      encode_packet, table2, tick_scale)
-
-
-def random_packet(rng, header=0x03):
-    words = [rng.randrange(-32768, 32768) for _ in range(9)]
-    return Packet(header, tuple(words[0:3]), tuple(words[3:6]), tuple(words[6:9]),
-                  rng.randrange(65536))
+from vectors import random_packet
 
 
 def test_encoding_by_hand():
@@ -111,7 +106,7 @@ def test_table2_command(capsys):
 
 def test_errors():
     assert rejection(lambda: Packet(0x04)) == (
-        ValueError, "header must be one of 0x1, 0x2, 0x3, not 4")
+        ValueError, "header must be one of 0x01, 0x02, 0x03, not 4")
     assert rejection(lambda: Packet(rate=(0, 0, 40000))) == (
         ValueError, "rate must be 3 signed 16-bit integers, not (0, 0, 40000)")
     assert rejection(lambda: decode_packet(b"\x03" * 5)) == (

@@ -9,11 +9,7 @@ from amaranth.sim import Simulator
 from components import rejection
 from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, WORDS
 from sim.gx1 import PACKET_LEN, Packet, ReferenceParser, encode_packet
-
-
-def random_packet(rng):
-    w = [rng.randrange(-32768, 32768) for _ in range(9)]
-    return Packet(0x03, tuple(w[0:3]), tuple(w[3:6]), tuple(w[6:9]), rng.randrange(65536))
+from vectors import random_packet
 
 
 def corrupt(rng, packet_bytes, kind):
@@ -125,7 +121,7 @@ def test_corrupted_packets_match_the_reference(kind, capsys):
 
 def test_parameters():
     assert rejection(lambda: GX1PacketParser(0x10)) == (
-        ValueError, "header must be 0x01, 0x02 or 0x03, not 16")
+        ValueError, "header must be one of 0x01, 0x02, 0x03, not 16")
     assert rejection(lambda: GX1PacketParser(depth=48)) == (
         ValueError, "depth must be a power of two, not 48")
     assert rejection(lambda: GX1PacketParser(depth=16)) == (

@@ -8,6 +8,8 @@ on rounding, overflow to saturation and underflow to zero.
 
 import numpy as np
 
+from sim.gx1 import Packet
+
 
 def word(fmt, sign, exp, frac=0):
     """Pack a word from its fields; ``exp`` is clamped into the format's range by the caller."""
@@ -105,3 +107,10 @@ def model_add(fmt, a, b, sub):
     plus = fpmodel.add(fmt, a, b, flags=True)
     minus = fpmodel.sub(fmt, a, b, flags=True)
     return [np.where(sub == 1, m, p) for p, m in zip(plus, minus)]
+
+
+def random_packet(rng, header=0x03):
+    """A GX1 vector packet with uniformly random words (``rng``: a :class:`random.Random`)."""
+    words = [rng.randrange(-32768, 32768) for _ in range(9)]
+    return Packet(header, tuple(words[0:3]), tuple(words[3:6]), tuple(words[6:9]),
+                  rng.randrange(65536))
