@@ -1,10 +1,13 @@
-"""The 3DM-GX1 inertial interface: packet parser with resynchronisation.
+"""The 3DM-GX1 inertial interface: continuous-mode handshake, packet parser with
+resynchronisation, and the paper's generic sensor interface.
 
 Paper, "Inertial Interface": the FPGA "places the sensor into a continuous data transfer mode,
-performs basic error checking, and then ... provides signal conversion". This module holds the
-error checking, :class:`GX1PacketParser`, and the signal conversion into the paper's generic
-sensor interface, :class:`GX1SensorInterface`; the continuous-mode handshake is still to come
-(see the GX1 issue).
+performs basic error checking, and then ... provides signal conversion". Those three steps are
+:class:`GX1Protocol`, :class:`GX1PacketParser` and :class:`GX1SensorInterface`;
+:class:`GX1Link` wires them to the UART of :mod:`hdl.uart`, pin to rates::
+
+    rx pin -> UARTReceiver -> GX1Protocol -> GX1PacketParser -> GX1SensorInterface -> rates, dt
+    tx pin <- UARTTransmitter <-'   (command)       '-> raw words
 
 The parser's behaviour is that of :class:`sim.gx1.ReferenceParser`, decision for decision: it
 searches the received bytes for the header, takes the 23 bytes from there (3DM-GX1 Data
@@ -21,18 +24,20 @@ the buffer applies back-pressure (``i.ready``) only if it fills.
 
 from fractions import Fraction
 
-from amaranth.hdl import Module, Signal, Cat, Const, Mux, signed
+from amaranth.hdl import Module, Signal, Cat, Const, Mux, Array, signed
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .formats import check_int
-from .uart import rx_layout
+from .uart import rx_layout, baud_divisor, UARTReceiver, UARTTransmitter
 
 
 __all__ = ["PACKET_LEN", "WORDS", "VECTOR_COMMANDS", "INSTANTANEOUS_VECTORS", "check_header",
            "word_layout", "GX1PacketParser", "GX1SensorInterface",
-           "DEFAULT_TICK_PERIOD", "DEFAULT_GYRO_GAIN_SCALE", "tick_scale", "rate_scale"]
+           "DEFAULT_TICK_PERIOD", "DEFAULT_GYRO_GAIN_SCALE", "tick_scale", "rate_scale",
+           "CONTINUOUS_MODE", "CONTINUOUS_CONFIRM", "REPLY_LEN", "COMMAND_LEN", "GX1Protocol",
+           "GX1Link"]
 
 
 PACKET_LEN = 23     # GX1 protocol: header, 9 vector words, timer word, checksum word
@@ -111,6 +116,11 @@ def word_layout():
     return data.StructLayout({"word": 16, "index": range(WORDS)})
 
 
+def _saturating_count(m, counter):
+    with m.If(~counter.all()):
+        m.d.sync += counter.eq(counter + 1)
+
+
 class GX1PacketParser(wiring.Component):
     """Finds, checks and hands out GX1 vector packets from a stream of received bytes.
 
@@ -182,10 +192,6 @@ class GX1PacketParser(wiring.Component):
         with m.If(wr.en):
             m.d.sync += head.eq(head + 1)
 
-        def count(counter):
-            with m.If(~counter.all()):
-                m.d.sync += counter.eq(counter + 1)
-
         k = Signal(range(PACKET_LEN + 1))   # byte offset within the candidate
         total = Signal(16)                  # running checksum
         framing = Signal()
@@ -208,7 +214,7 @@ class GX1PacketParser(wiring.Component):
                 with m.If(byte == self._header):
                     m.next = "WAIT"
                 with m.Else():
-                    count(self.skipped)
+                    _saturating_count(m, self.skipped)
                     consume(1)
             with m.State("WAIT"):
                 with m.If(avail >= PACKET_LEN):
@@ -229,10 +235,10 @@ class GX1PacketParser(wiring.Component):
                     m.d.sync += check_hi.eq(byte)
                 with m.Else():
                     with m.If(bad_frame):
-                        count(self.framing_errors)
+                        _saturating_count(m, self.framing_errors)
                         consume(1)
                     with m.Elif(total != Cat(byte, check_hi)):
-                        count(self.checksum_errors)
+                        _saturating_count(m, self.checksum_errors)
                         consume(1)
                     with m.Else():
                         m.d.sync += [k.eq(0), rp.eq(start + 1)]
@@ -253,7 +259,7 @@ class GX1PacketParser(wiring.Component):
                 with m.If(self.o.ready):
                     m.d.sync += [k.eq(k + 2), rp.eq(rp + 1)]
                     with m.If(k == 2 * (WORDS - 1)):
-                        count(self.good)
+                        _saturating_count(m, self.good)
                         consume(PACKET_LEN)
                     with m.Else():
                         m.next = "READ_HIGH"
@@ -371,4 +377,279 @@ class GX1SensorInterface(wiring.Component):
                 ]
                 for axis in range(3):
                     m.d.sync += self.rates[axis].eq(_times(raw[axis], self._rate_gain))
+        return m
+
+
+# 3DM-GX1 protocol, "continuous mode" (0x10): the command is 0x10, a confirming 0x00, and the
+# command to repeat. The 7-byte reply is taken to have the layout of the sensor's other short
+# replies (header byte = 0x10, a 16-bit value word 0x00 <command>, the timer-tick word, and
+# a checksum = header + the two words, mod 2**16) as public drivers read them; its exact layout
+# in the v3.1 manual could not be checked here, hence ``expect_reply`` (see GX1Protocol).
+CONTINUOUS_MODE = 0x10
+CONTINUOUS_CONFIRM = 0x00
+REPLY_LEN = 7
+COMMAND_LEN = 3
+
+
+class GX1Protocol(wiring.Component):
+    """Puts the sensor in continuous mode and keeps it there.
+
+    After reset, and whenever ``timeout`` cycles pass without a good packet, it sends
+    ``0x10 0x00 <command>`` (raising ``sensor_fault`` and counting the timeout, except for the
+    first command after reset), then looks for the 7-byte reply that echoes ``command`` with a
+    valid checksum in the received bytes, and from the byte after the reply on routes the
+    received bytes to the packet parser (``streaming``). ``sensor_fault`` falls with the next
+    good packet. Bytes received while not streaming (the reply, anything the sensor sent before
+    it) are not passed on.
+
+    Parameters
+    ----------
+    command : int
+        The vector command to stream (0x01, 0x02 or 0x03; the paper's 0x03).
+    timeout : int
+        Cycles without a good packet before the command is sent again.
+    expect_reply : bool
+        Wait for the reply before streaming (default). With False, stream right after the
+        command: for firmware whose reply differs from the layout assumed here.
+    counter_bits : int
+        Width of the ``timeouts`` counter, which saturates.
+
+    Members
+    -------
+    i : ``In(stream.Signature(rx_layout()))``
+        Received bytes.
+    o : ``Out(stream.Signature(rx_layout()))``
+        The received bytes while ``streaming``.
+    tx : ``Out(stream.Signature(8))``
+        Bytes to send to the sensor.
+    packet : ``In(1)``
+        Strobe: a good packet has arrived.
+    streaming, sensor_fault : ``Out(1)``
+        Status.
+    timeouts : ``Out(counter_bits)``
+        Commands re-sent after a timeout.
+    """
+    def __init__(self, command=INSTANTANEOUS_VECTORS, *, timeout, expect_reply=True,
+                 counter_bits=16):
+        check_header(command)
+        check_int("timeout", timeout, 1, 1 << 40)
+        if not isinstance(expect_reply, bool):
+            raise TypeError(f"expect_reply must be a bool, not {expect_reply!r}")
+        check_int("counter_bits", counter_bits, 1, 32)
+        self._command = command
+        self._timeout = timeout
+        self._expect_reply = expect_reply
+        super().__init__({
+            "i": In(stream.Signature(rx_layout())),
+            "o": Out(stream.Signature(rx_layout())),
+            "tx": Out(stream.Signature(8)),
+            "packet": In(1),
+            "streaming": Out(1),
+            "sensor_fault": Out(1),
+            "timeouts": Out(counter_bits),
+        })
+
+    @property
+    def command(self):
+        return self._command
+
+    @property
+    def timeout(self):
+        return self._timeout
+
+    def elaborate(self, platform):
+        m = Module()
+        timer = Signal(range(self._timeout + 1))
+        expired = timer == 0
+        waiting = Signal()              # the timer runs: after the command has gone out
+
+        def restart_timer():
+            m.d.sync += timer.eq(self._timeout)
+
+        with m.If(waiting & ~expired):
+            m.d.sync += timer.eq(timer - 1)
+        with m.If(self.packet):
+            restart_timer()
+            m.d.sync += self.sensor_fault.eq(0)
+
+        # The last six bytes received (oldest first) and how many in a row came without a
+        # framing error; with the byte arriving now they make a reply candidate.
+        window = [Signal(8, name=f"window{k}") for k in range(REPLY_LEN - 1)]
+        clean = Signal(range(REPLY_LEN))
+        byte, frame_error = self.i.payload.data, self.i.payload.frame_error
+        candidate = [*window, byte]
+        ticks = Cat(candidate[4], candidate[3])
+        reply_sum = Cat(candidate[6], candidate[5])
+        is_reply = ((clean == REPLY_LEN - 1) & ~frame_error
+                    & (candidate[0] == CONTINUOUS_MODE)
+                    & (candidate[1] == CONTINUOUS_CONFIRM)
+                    & (candidate[2] == self._command)
+                    & (reply_sum == (CONTINUOUS_MODE + self._command + ticks)[:16]))
+
+        sent = Signal(range(COMMAND_LEN))
+        command = Array([Const(CONTINUOUS_MODE, 8), Const(CONTINUOUS_CONFIRM, 8),
+                         Const(self._command, 8)])
+
+        def timeout_check():
+            with m.If(expired & ~self.packet):
+                _saturating_count(m, self.timeouts)
+                m.d.sync += [self.sensor_fault.eq(1), waiting.eq(0), sent.eq(0)]
+                m.next = "SEND"
+
+        with m.FSM():
+            with m.State("SEND"):
+                m.d.comb += [
+                    self.i.ready.eq(1),                 # what arrives now predates the command
+                    self.tx.valid.eq(1),
+                    self.tx.payload.eq(command[sent]),
+                ]
+                with m.If(self.tx.ready):
+                    m.d.sync += sent.eq(sent + 1)
+                    with m.If(sent == COMMAND_LEN - 1):
+                        restart_timer()
+                        m.d.sync += [waiting.eq(1), clean.eq(0)]
+                        m.next = "REPLY" if self._expect_reply else "STREAM"
+            if self._expect_reply:
+                with m.State("REPLY"):
+                    m.d.comb += self.i.ready.eq(1)
+                    with m.If(self.i.valid):
+                        m.d.sync += [w.eq(n) for w, n in zip(window, candidate[1:])]
+                        with m.If(frame_error):
+                            m.d.sync += clean.eq(0)
+                        with m.Elif(clean != REPLY_LEN - 1):
+                            m.d.sync += clean.eq(clean + 1)
+                        with m.If(is_reply):
+                            m.next = "STREAM"
+                    timeout_check()
+            with m.State("STREAM"):
+                m.d.comb += [
+                    self.streaming.eq(1),
+                    self.o.valid.eq(self.i.valid),
+                    self.o.payload.eq(self.i.payload),
+                    self.i.ready.eq(self.o.ready),
+                ]
+                timeout_check()
+        return m
+
+
+class GX1Link(wiring.Component):
+    """The whole sensor link: UART, continuous-mode handshake, parser and the generic sensor
+    interface, from the RS-232 pins to rates in rad/s and dt in s.
+
+    Parameters
+    ----------
+    clk_freq, baud : float
+        Clock frequency and baud rate (default 115200: the 23-byte packets at 333 Hz need
+        76.6 kbit/s, more than the sensor's 38400 default).
+    command : int
+        The vector command to stream (default 0x03, instantaneous vectors: the paper's).
+    timeout : Fraction or float
+        Seconds without a good packet before the command is re-sent (default 0.05 s: about
+        16 packet periods at 333 Hz). At least the time of the command, its reply and a packet.
+    expect_reply : bool
+        See :class:`GX1Protocol`.
+    depth, counter_bits :
+        See :class:`GX1PacketParser`.
+    rate_frac_bits, gain_scale, tick_period, time_scale_bits :
+        See :class:`GX1SensorInterface`.
+
+    Members
+    -------
+    rx : ``In(1)``
+        From the sensor (its TXD).
+    tx : ``Out(1)``
+        To the sensor (its RXD).
+    raw, raw_valid : ``Out(word_layout())``, ``Out(1)``
+        The ten words of every good packet (accelerometer and magnetometer included), one
+        per cycle in which ``raw_valid`` is high (ten such cycles in every 30 or so). There is
+        no back-pressure: a consumer takes each word as it passes.
+    rates, dt, new :
+        The generic sensor interface (:class:`GX1SensorInterface`).
+    streaming, sensor_fault : ``Out(1)``
+        See :class:`GX1Protocol`.
+    good, checksum_errors, framing_errors, skipped : ``Out(counter_bits)``
+        See :class:`GX1PacketParser`.
+    timeouts : ``Out(counter_bits)``
+        Commands re-sent after a timeout.
+    overruns : ``Out(counter_bits)``
+        Bytes the UART received while the previous one had not been taken (lost).
+    """
+    def __init__(self, clk_freq=50e6, baud=115200, command=INSTANTANEOUS_VECTORS, *,
+                 timeout=Fraction(1, 20), expect_reply=True, depth=64, counter_bits=16,
+                 rate_frac_bits=16, gain_scale=DEFAULT_GYRO_GAIN_SCALE,
+                 tick_period=DEFAULT_TICK_PERIOD, time_scale_bits=10):
+        self._divisor = baud_divisor(clk_freq, baud)
+        if not isinstance(timeout, (int, float, Fraction)) or isinstance(timeout, bool):
+            raise TypeError(f"timeout must be a number of seconds, not {timeout!r}")
+        shortest = Fraction((COMMAND_LEN + REPLY_LEN + PACKET_LEN) * 10 * self._divisor)
+        cycles = round(Fraction(timeout) * Fraction(clk_freq))
+        if cycles < shortest:
+            raise ValueError(f"timeout must be at least {float(shortest / Fraction(clk_freq)):.3g}"
+                             f" s (the command, the reply and a packet at {baud:g} baud), "
+                             f"not {timeout}")
+        self._protocol = GX1Protocol(command, timeout=cycles, expect_reply=expect_reply,
+                                     counter_bits=counter_bits)
+        self._parser = GX1PacketParser(command, depth=depth, counter_bits=counter_bits)
+        self._sensor = GX1SensorInterface(rate_frac_bits=rate_frac_bits, gain_scale=gain_scale,
+                                          tick_period=tick_period,
+                                          time_scale_bits=time_scale_bits)
+        counters = ("good", "checksum_errors", "framing_errors", "skipped", "timeouts",
+                    "overruns")
+        super().__init__({
+            "rx": In(1, init=1),
+            "tx": Out(1, init=1),
+            "raw": Out(word_layout()),
+            "raw_valid": Out(1),
+            "rates": Out(self._sensor.rates.shape()),
+            "dt": Out(self._sensor.dt.shape()),
+            "new": Out(1),
+            "streaming": Out(1),
+            "sensor_fault": Out(1),
+            **{name: Out(counter_bits) for name in counters},
+        })
+
+    @property
+    def divisor(self):
+        return self._divisor
+
+    @property
+    def timeout_cycles(self):
+        return self._protocol.timeout
+
+    @property
+    def sensor(self):
+        """The :class:`GX1SensorInterface` inside (its scale factors)."""
+        return self._sensor
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.uart_rx = uart_rx = UARTReceiver(self._divisor)
+        m.submodules.uart_tx = uart_tx = UARTTransmitter(self._divisor)
+        m.submodules.protocol = protocol = self._protocol
+        m.submodules.parser = parser = self._parser
+        m.submodules.sensor = sensor = self._sensor
+
+        m.d.comb += [uart_rx.rx.eq(self.rx), self.tx.eq(uart_tx.tx)]
+        wiring.connect(m, uart_rx.o, protocol.i)
+        wiring.connect(m, protocol.tx, uart_tx.i)
+        wiring.connect(m, protocol.o, parser.i)
+
+        # The parser's words go to the sensor interface and out as they are; both always take.
+        m.d.comb += [
+            parser.o.ready.eq(1),
+            sensor.i.valid.eq(parser.o.valid),
+            sensor.i.payload.eq(parser.o.payload),
+            self.raw_valid.eq(parser.o.valid),
+            self.raw.eq(parser.o.payload),
+            protocol.packet.eq(parser.o.valid & (parser.o.payload.index == WORDS - 1)),
+        ]
+        m.d.comb += [
+            self.rates.eq(sensor.rates), self.dt.eq(sensor.dt), self.new.eq(sensor.new),
+            self.streaming.eq(protocol.streaming), self.sensor_fault.eq(protocol.sensor_fault),
+            self.timeouts.eq(protocol.timeouts),
+        ]
+        for name in ("good", "checksum_errors", "framing_errors", "skipped"):
+            m.d.comb += getattr(self, name).eq(getattr(parser, name))
+        with m.If(uart_rx.overrun):
+            _saturating_count(m, self.overruns)
         return m

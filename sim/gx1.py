@@ -12,22 +12,30 @@ error and the checksum matches. Otherwise it counts the rejection and resumes th
 the byte after the rejected header, so that a good packet starting inside a bad one is found.
 The encoder and the parser are written from the protocol, not from the gateware.
 
-This module grows into the sensor emulator of the GX1 issue (command handshake, streaming
-from a rate source, fault injection); so far it holds the packet level.
+:class:`GX1Emulator` is the sensor itself, for tests and co-simulation: pysim processes on the
+gateware's UART pins that wait for the continuous-mode command, reply, and stream packets at a
+configurable rate from a rate source, through a :class:`FaultInjector` (bit flips, dropped
+bytes, inserted bytes, garbage bursts, framing errors, silence). It logs everything it put on
+the wire, so a test can account for every byte.
 """
 
+import math
+import random
 from collections import deque
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 # Protocol constants and the conversion constants (generator parameters) live with the gateware.
 from hdl.uart_gx1 import (PACKET_LEN, VECTOR_COMMANDS, INSTANTANEOUS_VECTORS, check_header,
-                          DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale, rate_scale)
+                          DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale, rate_scale,
+                          CONTINUOUS_MODE, CONTINUOUS_CONFIRM)
 
 
 __all__ = ["PACKET_LEN", "VECTOR_COMMANDS", "INSTANTANEOUS_VECTORS", "Packet", "checksum",
            "encode_packet", "decode_packet", "ParserCounts", "ReferenceParser",
            "DEFAULT_TICK_PERIOD", "tick_scale", "table2", "DEFAULT_GYRO_GAIN_SCALE",
-           "rate_scale"]
+           "rate_scale", "continuous_command", "encode_reply", "FAULT_KINDS", "corrupt",
+           "FaultInjector", "Segment", "GX1Emulator"]
 
 
 def _check_words(name, words, count, signed):
@@ -154,3 +162,321 @@ def table2(bit_range=range(8, 17), tick_period=DEFAULT_TICK_PERIOD):
     """Rows of the paper's Table 2: ``(bits, value in ms, error in %)`` per word length."""
     return [(bits, float(value) * 1000, float(error) * 100)
             for bits in bit_range for _, value, error in [tick_scale(bits, tick_period)]]
+
+
+def continuous_command(command=INSTANTANEOUS_VECTORS):
+    """The bytes that put the sensor in continuous mode (GX1 protocol, command 0x10)."""
+    check_header(command)
+    return bytes([CONTINUOUS_MODE, CONTINUOUS_CONFIRM, command])
+
+
+def encode_reply(command, ticks):
+    """The 7-byte reply to :func:`continuous_command`: header 0x10, the word 0x00 <command>,
+    the timer ticks and the checksum (header + words, mod 2**16), the layout of the GX1's
+    short replies (see :mod:`hdl.uart_gx1` on what could not be checked)."""
+    check_header(command)
+    _check_words("ticks", (ticks,), 1, signed=False)
+    words = [CONTINUOUS_CONFIRM << 8 | command, ticks]
+    body = bytes([CONTINUOUS_MODE])
+    for w in words + [checksum(CONTINUOUS_MODE, words)]:
+        body += w.to_bytes(2, "big")
+    return body
+
+
+#: The fault kinds of :func:`corrupt` and :class:`FaultInjector`; "silence" is the
+#: injector's alone (the sensor goes quiet and deaf for a while: a loose connector).
+FAULT_KINDS = ("flip", "drop", "insert", "garbage", "frame", "silence")
+_BYTE_FAULTS = FAULT_KINDS[:-1]
+
+
+def corrupt(rng, data, kind):
+    """One faulty rendering of ``data`` as ``[(byte, frame_error), ...]``: a bit flipped, a
+    byte dropped, a byte inserted, a burst of 1-29 garbage bytes inserted, or one byte sent
+    with a low stop bit. Inserted bytes are the header 0x03 half of the time, so that false
+    packet starts are common."""
+    if kind not in _BYTE_FAULTS:
+        raise ValueError(f"kind must be one of {', '.join(_BYTE_FAULTS)}, not {kind!r}")
+    b = bytearray(data)
+    where = rng.randrange(len(b))
+    errors = set()
+    if kind == "flip":
+        b[where] ^= 1 << rng.randrange(8)
+    elif kind == "drop":
+        del b[where]
+    elif kind == "insert":
+        b.insert(where, rng.choice([0x03, rng.randrange(256)]))
+    elif kind == "garbage":
+        b[where:where] = bytes(rng.choice([0x03, rng.randrange(256)])
+                               for _ in range(rng.randrange(1, 30)))
+    else:
+        errors.add(where)
+    return [(byte, k in errors) for k, byte in enumerate(b)]
+
+
+class FaultInjector:
+    """Draws a fault (or none) for each packet the emulator sends.
+
+    Parameters
+    ----------
+    probability : float
+        Chance that a packet is hit, 0 to 1.
+    kinds : tuple of str
+        The fault kinds to draw from, uniformly (:data:`FAULT_KINDS`).
+    seed :
+        Seed of the injector's own random generator.
+    silence : Fraction or float
+        How long a "silence" lasts, in seconds.
+    script : dict
+        Faults at given packet numbers (0 = the first packet the emulator sends), drawn
+        instead of the random ones there: for tests that need a fault at a known time.
+    """
+    def __init__(self, probability=0.05, kinds=FAULT_KINDS, *, seed=0, silence=Fraction(1, 5),
+                 script=None):
+        if not isinstance(probability, (int, float, Fraction)) or not 0 <= probability <= 1:
+            raise ValueError(f"probability must be between 0 and 1, not {probability!r}")
+        kinds = tuple(kinds)
+        if not kinds or any(k not in FAULT_KINDS for k in kinds):
+            raise ValueError(f"kinds must be some of {', '.join(FAULT_KINDS)}, not {kinds!r}")
+        if not isinstance(silence, (int, float, Fraction)) or not silence > 0:
+            raise ValueError(f"silence must be a positive number of seconds, not {silence!r}")
+        self.probability = probability
+        self.kinds = kinds
+        script = dict(script or {})
+        if any(k not in FAULT_KINDS for k in script.values()):
+            raise ValueError(f"script faults must be some of {', '.join(FAULT_KINDS)}, "
+                             f"not {sorted(set(script.values()))!r}")
+        self.silence = Fraction(silence)
+        self._script = script
+        self._drawn = 0
+        self._rng = random.Random(seed)
+
+    def draw(self):
+        """The fault for the next packet: a kind, or None."""
+        n, self._drawn = self._drawn, self._drawn + 1
+        if n in self._script:
+            return self._script[n]
+        if self._rng.random() < self.probability:
+            return self._rng.choice(self.kinds)
+        return None
+
+    def apply(self, kind, data):
+        """``data`` as wire bytes ``[(byte, frame_error), ...]`` after fault ``kind``."""
+        if kind is None:
+            return [(byte, False) for byte in data]
+        return corrupt(self._rng, data, kind)
+
+
+@dataclass
+class Segment:
+    """One thing the emulator did on its TXD line, in order."""
+    kind: str                       # "reply", "packet" or "silence"
+    start: int                      # clock cycle the first bit began
+    wire: list = field(default_factory=list)    # [(byte, frame_error), ...]
+    packet: "Packet | None" = None  # the packet's fields, for "packet"
+    fault: "str | None" = None      # the fault injected, for "packet" and "silence"
+    saturated: bool = False         # a rate exceeded the 16-bit word and was clipped
+
+
+def _rate_counts(rates, gain_scale):
+    """Angular rates in rad/s as the GX1's counts (GX1 protocol: rad/s = count x GyroGainScale
+    / 32 768 000), rounded, clipped to the 16-bit word: ``(counts, clipped)``."""
+    counts, clipped = [], False
+    for rate in rates:
+        c = round(Fraction(rate) * 32_768_000 / gain_scale)
+        clipped |= not -32768 <= c <= 32767
+        counts.append(min(max(c, -32768), 32767))
+    return tuple(counts), clipped
+
+
+class GX1Emulator:
+    """The 3DM-GX1 on a gateware's UART pins, as two pysim processes.
+
+    A listener decodes the gateware's TX line (8N1, mid-bit samples) and recognises
+    :func:`continuous_command`. A streamer then sends :func:`encode_reply` (unless ``reply``
+    is False) and from then on one vector packet per ``period``: packet ``k`` is sampled at
+    its slot time ``t``, carries ``rate_source(t)`` in counts and the timer ticks
+    ``floor(t / tick_period) mod 2**16``, and passes through ``faults``. A command heard
+    while streaming is answered after the current packet. During a "silence" the sensor
+    neither sends nor hears (commands heard are logged as ignored), then streams on.
+
+    Parameters
+    ----------
+    clk_freq : float
+        The simulation's clock frequency (the clock period must be ``1 / clk_freq``).
+    baud : float
+        The emulator's baud rate, exact (the bit edges fall on the nearest cycle of an exact
+        schedule, as a sender with its own crystal would).
+    rate_source : callable
+        ``t`` (s since power-on) -> angular rates X, Y, Z in rad/s; default zero.
+    accel, mag : tuple
+        Raw accelerometer and magnetometer words sent in every packet.
+    period : Fraction
+        Packet period in seconds (default 0.003: 333 Hz).
+    tick_period, gain_scale :
+        As in :class:`hdl.uart_gx1.GX1SensorInterface`.
+    faults : FaultInjector or None
+        Faults to inject into the packets.
+    reply : bool
+        Whether to reply to the continuous-mode command.
+
+    Attributes
+    ----------
+    log : list of Segment
+        Everything sent, in order.
+    commands : list of (int, int, bool)
+        For each command heard: its vector command, ``len(log)`` when it was heard, and
+        whether it was ignored (during a silence).
+    stray_bytes : int
+        Bytes heard that were not part of a continuous-mode command.
+    """
+    def __init__(self, clk_freq, baud=115200, *, rate_source=None, accel=(0, 0, 0),
+                 mag=(0, 0, 0), period=Fraction(3, 1000), tick_period=DEFAULT_TICK_PERIOD,
+                 gain_scale=DEFAULT_GYRO_GAIN_SCALE, faults=None, reply=True):
+        for name, value in (("clk_freq", clk_freq), ("baud", baud), ("period", period),
+                            ("tick_period", tick_period)):
+            if not isinstance(value, (int, float, Fraction, str)) or not Fraction(value) > 0:
+                raise ValueError(f"{name} must be a positive number, not {value!r}")
+        self._clk = Fraction(clk_freq)
+        self._bit = self._clk / Fraction(baud)
+        if self._bit < 4:
+            raise ValueError(f"clk_freq / baud must be at least 4 cycles per bit, not "
+                             f"{float(self._bit):.3g}")
+        self._period = Fraction(period) * self._clk
+        self._tick_period = Fraction(tick_period)
+        self._gain_scale = gain_scale
+        self._rate_source = rate_source or (lambda t: (0.0, 0.0, 0.0))
+        _check_words("accel", tuple(accel), 3, signed=True)
+        _check_words("mag", tuple(mag), 3, signed=True)
+        self._accel, self._mag = tuple(accel), tuple(mag)
+        self._faults = faults
+        self._reply = reply
+        self.log = []
+        self.commands = []
+        self.stray_bytes = 0
+        self._now = Fraction(0)         # the streamer's exact schedule, in cycles
+        self._cycle = 0                 # the cycle it has reached
+        self._pending = None            # a command heard and not yet answered
+        self._command = None     # the command being streamed
+        self._deaf = False
+
+    @property
+    def packets(self):
+        """The packet segments of :attr:`log`."""
+        return [s for s in self.log if s.kind == "packet"]
+
+    def add_to(self, sim, *, rx, tx, clock_period=1e-6):
+        """Add the emulator's processes to ``sim``: it drives ``rx`` (the gateware's receive
+        pin) and listens on ``tx`` (its transmit pin). ``clock_period`` must be the period
+        of the simulation's clock (``sim.add_clock(clock_period)``, whose default phase puts
+        the edges half a period from whole multiples of it)."""
+        self._clock_period = clock_period
+        sim.add_process(self._stream(rx))
+        sim.add_process(self._listen(tx))
+
+    # Both processes wait with delays, not clock ticks (a delay is one simulator event, a tick
+    # loop one per cycle), at whole cycles from t = 0, which lies half a period from the
+    # clock's edges: no wait ends on an edge. The streamer keeps an exact schedule in cycles
+    # (a Fraction) and waits to the nearest cycle of it, so the bit rate has no drift.
+    async def _wait_until(self, ctx, when):
+        self._now = when
+        cycles = round(when) - self._cycle
+        if cycles > 0:
+            self._cycle += cycles
+            await ctx.delay(cycles * self._clock_period)
+
+    async def _send(self, ctx, rx, wire):
+        for byte, frame_error in wire:
+            for level in [0] + [byte >> k & 1 for k in range(8)] + [int(not frame_error)]:
+                ctx.set(rx, level)
+                await self._wait_until(ctx, self._now + self._bit)
+            if frame_error:             # back to idle for a bit, so the next start is clean
+                ctx.set(rx, 1)
+                await self._wait_until(ctx, self._now + self._bit)
+
+    def _packet(self, slot):
+        t = slot / self._clk
+        counts, clipped = _rate_counts(self._rate_source(float(t)), self._gain_scale)
+        ticks = math.floor(t / self._tick_period) % (1 << 16)
+        return Packet(self._command, self._mag, self._accel, counts, ticks), clipped
+
+    def _stream(self, rx):
+        async def process(ctx):
+            ctx.set(rx, 1)
+            slot = None                 # next packet's slot time, in cycles; None: idle
+            while True:
+                if self._pending is not None:
+                    self._command, self._pending = self._pending, None
+                    if self._reply:
+                        ticks = math.floor(self._now / self._clk / self._tick_period)
+                        seg = Segment("reply", round(self._now))
+                        seg.wire = [(b, False) for b in
+                                    encode_reply(self._command, ticks % (1 << 16))]
+                        self.log.append(seg)
+                        await self._send(ctx, rx, seg.wire)
+                    slot = max(slot or self._now, self._now)
+                if slot is None:        # idle: look for a command every bit time
+                    await self._wait_until(ctx, self._now + self._bit)
+                    continue
+                await self._wait_until(ctx, max(slot, self._now))
+                if self._pending is not None:
+                    continue            # answer first, then this slot's packet
+                fault = self._faults.draw() if self._faults else None
+                if fault == "silence":
+                    self.log.append(Segment("silence", round(self._now), fault=fault))
+                    self._deaf = True
+                    await self._wait_until(ctx, self._now + self._faults.silence * self._clk)
+                    self._deaf = False
+                    while slot <= self._now:
+                        slot += self._period
+                    continue
+                packet, clipped = self._packet(slot)
+                seg = Segment("packet", round(self._now), packet=packet, fault=fault,
+                              saturated=clipped)
+                seg.wire = (self._faults.apply(fault, encode_packet(packet)) if self._faults
+                            else [(b, False) for b in encode_packet(packet)])
+                self.log.append(seg)
+                await self._send(ctx, rx, seg.wire)
+                slot += self._period
+        return process
+
+    async def _receive_byte(self, ctx, tx):
+        """The byte whose start edge has just passed on ``tx``, or None (a glitch or a framing
+        error, counted as a stray byte)."""
+        waited, byte = -Fraction(1, 2), 0     # the edge lies half a period before a whole cycle
+        for k in range(10):             # start, 8 data bits, stop: sampled mid-bit
+            when = round(self._bit / 2 + k * self._bit)
+            _, level = await ctx.delay(float(when - waited) * self._clock_period).sample(tx)
+            waited = when
+            if k == 0 and level:
+                return None
+            if 1 <= k <= 8:
+                byte |= level << (k - 1)
+        if not level:
+            self.stray_bytes += 1
+            return None
+        return byte
+
+    def _listen(self, tx):
+        # The command arrives from the gateware's registered TX: its edges fall on clock
+        # edges, so sampling at whole cycles from the start edge is exact.
+        async def process(ctx):
+            matched = 0                 # bytes of 0x10 0x00 <command> seen so far
+            while True:
+                await ctx.negedge(tx)
+                byte = await self._receive_byte(ctx, tx)
+                if byte is None:
+                    continue
+                if matched == 2 and byte in VECTOR_COMMANDS:
+                    self.commands.append((byte, len(self.log), self._deaf))
+                    if not self._deaf:
+                        self._pending = byte
+                    matched = 0
+                elif matched < 2 and byte == (CONTINUOUS_MODE, CONTINUOUS_CONFIRM)[matched]:
+                    matched += 1
+                else:
+                    # Not a command: the bytes matched so far were stray, unless this one
+                    # starts a new command.
+                    restart = byte == CONTINUOUS_MODE
+                    self.stray_bytes += matched + (not restart)
+                    matched = int(restart)
+        return process

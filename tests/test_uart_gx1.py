@@ -8,26 +8,8 @@ from amaranth.sim import Simulator
 
 from components import rejection
 from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, WORDS
-from sim.gx1 import PACKET_LEN, Packet, ReferenceParser, encode_packet
+from sim.gx1 import Packet, ReferenceParser, encode_packet, corrupt
 from vectors import random_packet
-
-
-def corrupt(rng, packet_bytes, kind):
-    """One faulty rendering of a packet: ``(bytes, indices with a framing error)``."""
-    b = bytearray(packet_bytes)
-    where = rng.randrange(PACKET_LEN)
-    if kind == "flip":
-        b[where] ^= 1 << rng.randrange(8)
-    elif kind == "drop":
-        del b[where]
-    elif kind == "insert":
-        b.insert(where, rng.choice([0x03, rng.randrange(256)]))    # headers are likely too
-    elif kind == "garbage":
-        b[where:where] = bytes(rng.choice([0x03, rng.randrange(256)])
-                               for _ in range(rng.randrange(1, 30)))
-    elif kind == "frame":
-        return bytes(b), [where]
-    return bytes(b), []
 
 
 def run_parser(stream, frame_errors, *, ready_prob=1.0, seed=0, quiet=400):
@@ -95,9 +77,9 @@ def test_corrupted_packets_match_the_reference(kind, capsys):
         stream += encode_packet(good)
         bad = random_packet(rng)
         damaged.append(bad.words)
-        data, errs = corrupt(rng, encode_packet(bad), kind)
-        frame_errors += [len(stream) + e for e in errs]
-        stream += data
+        wire = corrupt(rng, encode_packet(bad), kind)
+        frame_errors += [len(stream) + k for k, (_, error) in enumerate(wire) if error]
+        stream += bytes(byte for byte, _ in wire)
     last = random_packet(rng)               # one more clean packet closes the stream
     clean.append(last.words)
     stream += encode_packet(last)
