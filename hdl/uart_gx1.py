@@ -117,8 +117,11 @@ def word_layout():
 
 
 def _saturating_count(m, counter):
-    with m.If(~counter.all()):
-        m.d.sync += counter.eq(counter + 1)
+    """Count ``counter`` up by one, stopping at its maximum. The carry out of the increment
+    tells the maximum (free on a carry chain, where an all-ones test would take LUTs)."""
+    incremented = counter + 1
+    with m.If(~incremented[-1]):
+        m.d.sync += counter.eq(incremented)
 
 
 class GX1PacketParser(wiring.Component):
@@ -195,7 +198,7 @@ class GX1PacketParser(wiring.Component):
         k = Signal(range(PACKET_LEN + 1))   # byte offset within the candidate
         total = Signal(16)                  # running checksum
         framing = Signal()
-        check_hi = Signal(8)
+        high = Signal(8)                    # the high byte of the word being read
         byte = rd.data.data
         # The read address: start in SEARCH, HEADER and WAIT, then stepping through the
         # candidate. One incrementing register instead of start + offset adders.
@@ -221,23 +224,24 @@ class GX1PacketParser(wiring.Component):
                     m.d.sync += [rp.eq(rp + 1), k.eq(1), total.eq(0), framing.eq(0)]
                     m.next = "VERIFY"
             with m.State("VERIFY"):
-                # Address start + k while the byte at k - 1 arrives from the buffer.
+                # Address start + k while the byte at k - 1 arrives from the buffer. Words are
+                # big-endian: the high byte (even k) waits in ``high`` for the low byte (odd k),
+                # then the word joins the sum, or, for the last, is compared with it.
                 m.d.sync += [rp.eq(rp + 1), k.eq(k + 1)]
-                offset = k - 1
                 bad_frame = framing | rd.data.frame_error
                 m.d.sync += framing.eq(bad_frame)
-                with m.If(offset == 0):
-                    m.d.sync += total.eq(byte)
-                with m.Elif(offset <= 20):
-                    # Words are big-endian: odd offsets hold high bytes, even ones low bytes.
-                    m.d.sync += total.eq(total + Mux(offset[0], Cat(Const(0, 8), byte), byte))
-                with m.Elif(offset == 21):
-                    m.d.sync += check_hi.eq(byte)
+                word = Cat(byte, high)
+                with m.If(k == 1):
+                    m.d.sync += total.eq(byte)              # the header
+                with m.Elif(~k[0]):
+                    m.d.sync += high.eq(byte)
+                with m.Elif(k != PACKET_LEN):
+                    m.d.sync += total.eq(total + word)
                 with m.Else():
                     with m.If(bad_frame):
                         _saturating_count(m, self.framing_errors)
                         consume(1)
-                    with m.Elif(total != Cat(byte, check_hi)):
+                    with m.Elif(total != word):
                         _saturating_count(m, self.checksum_errors)
                         consume(1)
                     with m.Else():
@@ -248,12 +252,12 @@ class GX1PacketParser(wiring.Component):
                 m.d.sync += rp.eq(rp + 1)
                 m.next = "READ_LOW"
             with m.State("READ_LOW"):
-                m.d.sync += check_hi.eq(byte)
+                m.d.sync += high.eq(byte)
                 m.next = "EMIT"
             with m.State("EMIT"):
                 m.d.comb += [
                     self.o.valid.eq(1),
-                    self.o.payload.word.eq(Cat(byte, check_hi)),
+                    self.o.payload.word.eq(Cat(byte, high)),
                     self.o.payload.index.eq(k >> 1),
                 ]
                 with m.If(self.o.ready):
