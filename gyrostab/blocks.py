@@ -13,10 +13,10 @@ from typing import Callable, Optional
 from hdl.fpmath import FloatFormat, FloatAdd, FloatMul, FixedFormat, FixedToFloat, FloatToFixed
 from hdl.fixedref import FixedAdd, FixedMul
 from hdl.uart import UARTReceiver, UARTTransmitter, baud_divisor
-from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface
+from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, GX1Protocol, GX1Link
 
 
-__all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name"]
+__all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name", "Group", "GROUPS"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,7 @@ _ANGLE_FIXED = FixedFormat(2, 14)
 # 23-byte packets at 333 Hz (76.6 kbit/s).
 _CLK_FREQ, _BAUD = 50e6, 115200
 _DIVISOR = baud_divisor(_CLK_FREQ, _BAUD)
+_TIMEOUT_S = 0.05                       # GX1Link's default: about 16 packet periods at 333 Hz
 
 
 def _fmt_params(fmt):
@@ -92,12 +93,33 @@ BLOCKS = [
           lambda: GX1SensorInterface(),
           {"rate_frac_bits": 16, "gain_scale": 8500, "tick_period": "0.003",
            "time_scale_bits": 10}),
+    Block("gx1_protocol", "GX1 continuous-mode handshake (timeout, re-send)",
+          lambda: GX1Protocol(0x03, timeout=round(_TIMEOUT_S * _CLK_FREQ)),
+          {"command": "0x03", "timeout_cycles": round(_TIMEOUT_S * _CLK_FREQ),
+           "expect_reply": True, "counter_bits": 16}),
+    Block("gx1_link", "GX1 link: UART, handshake, parser, sensor interface",
+          lambda: GX1Link(_CLK_FREQ, _BAUD),
+          {"clk_freq": _CLK_FREQ, "baud": _BAUD, "command": "0x03", "timeout": _TIMEOUT_S,
+           "depth": 64, "counter_bits": 16, "time_scale_bits": 10}),
     Block("fixed_add_25", "Fixed add, 25 bit (reference)",
           lambda: FixedAdd(25), {"width": 25},
           paper=PaperRow("Addition, fixed", 27, 0, 7.0)),         # Table 3
     Block("fixed_mul_25", "Fixed multiply, 25 bit (reference)",
           lambda: FixedMul(25), {"width": 25},
           paper=PaperRow("Multiplication, fixed", 53, 4, 15.6)),  # Table 3
+]
+
+
+@dataclass(frozen=True)
+class Group:
+    """Blocks an issue's area target bounds together: the sum of their slice estimates."""
+    title: str
+    blocks: tuple
+    target_slices: int
+
+
+GROUPS = [
+    Group("GX1 UART (RX + TX) + packet parser", ("uart_rx", "uart_tx", "gx1_parser"), 120),
 ]
 
 

@@ -7,8 +7,8 @@ MUXF5, one wider MUXF (F6/F7/F8) and a two-bit carry chain, so a design needs at
 
     slices >= max(ceil(LUT / 2), ceil(FF / 2), MUXF5, MUXF6 + MUXF7 + MUXF8, ceil(MUXCY / 2))
 
-and that lower bound is what the report calls "slices". LUT counts every LUT-sized cell (LUT1-4,
-INV, SRL16, RAM16). Synthesis flattens the hierarchy (synchronisers are submodules) and runs
+and that lower bound is what the report calls "slices". LUT counts the LUT sites every cell takes
+(LUT1-4, INV and SRL16 one each, distributed RAM one to four). Synthesis flattens the hierarchy (synchronisers are submodules) and runs
 with ``-nowidelut``: ABC's default depth-oriented mapping into MUXF5-F8 "wide LUTs" doubled the
 LUT count of these blocks, and area is what the paper's Table 3 compares. Where YoWASP's ABC9
 aborts on a netlist, the LUTs are mapped by classic ABC instead and the report says so.
@@ -26,7 +26,7 @@ from dataclasses import dataclass, asdict
 from amaranth.back import rtlil
 
 from . import __version__
-from .blocks import BLOCKS
+from .blocks import BLOCKS, GROUPS
 
 
 __all__ = ["DEVICES", "SYNTH_COMMAND", "YOSYS_SCRIPT", "Resources", "count_resources",
@@ -50,7 +50,10 @@ FALLBACK_SCRIPT = (
     "xilinx_dffopt -lut4; opt_lut_ins -tech xilinx; "
     + SYNTH_COMMAND + " -top {top} -run finalize:; tee -q -o {json} stat -json")
 
-_LUT_CELLS = ("LUT1", "LUT2", "LUT3", "LUT4", "INV", "SRL16", "SRL16E", "RAM16X1S", "RAM16X1D")
+#: LUT sites taken by the cells other than LUT1-4 (Xilinx UG331, "Distributed RAM"): a
+#: dual-port or 32-deep RAM takes the two LUTs of a slice.
+_LUT_SITES = {"INV": 1, "SRL16": 1, "SRL16E": 1, "RAM16X1S": 1, "RAM16X1D": 2, "RAM32X1S": 2,
+              "RAM16X2S": 2, "RAM64X1S": 4}
 
 
 @dataclass(frozen=True)
@@ -60,7 +63,7 @@ class Resources:
     lut2: int
     lut3: int
     lut4: int
-    lut_other: int          # INV, SRL16, distributed RAM: each takes one LUT site
+    lut_other: int          # LUT sites of INV, SRL16 and distributed RAM
     ff: int
     mult18: int
     muxcy: int
@@ -91,7 +94,7 @@ def count_resources(cells):
         return sum(cells.pop(name, 0) for name in names)
 
     lut = {n: take(n.upper()) for n in ("lut1", "lut2", "lut3", "lut4")}
-    lut_other = take(*_LUT_CELLS[4:])
+    lut_other = sum(sites * take(name) for name, sites in _LUT_SITES.items())
     ff = sum(cells.pop(name) for name in list(cells) if name.startswith(("FD", "LD")))
     return Resources(
         **lut, lut_other=lut_other, ff=ff,
@@ -165,20 +168,35 @@ def _entry(block, component, synthesised):
     return entry
 
 
-def run_report(workdir, blocks=BLOCKS, jobs=2):
+def _groups(entries, groups):
+    """The groups whose blocks were all synthesised, with the sum of their slices."""
+    by_name = {e["name"]: e for e in entries}
+    out = []
+    for group in groups:
+        if all(name in by_name for name in group.blocks):
+            slices = sum(by_name[name]["slices"] for name in group.blocks)
+            out.append({"title": group.title, "blocks": list(group.blocks), "slices": slices,
+                        "target": {"slices": group.target_slices,
+                                   "met": slices <= group.target_slices}})
+    return out
+
+
+def run_report(workdir, blocks=BLOCKS, jobs=2, groups=GROUPS):
     """Synthesise ``blocks`` in ``workdir`` (``jobs`` Yosys processes at a time); return the
-    report as a dict."""
+    report as a dict, with the sums of the ``groups`` whose blocks are all among them."""
     components = [block.build() for block in blocks]
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         results = list(pool.map(lambda bc: synthesize(bc[1], bc[0].name, workdir),
                                 zip(blocks, components)))
+    entries = [_entry(*bcr) for bcr in zip(blocks, components, results)]
     return {
         "generator": f"gyrostab {__version__}",
         "tool": "Yosys (YoWASP) " + SYNTH_COMMAND,
         "estimate": "lower-bound slice estimate from the Yosys netlist, not XST",
         "slice_formula": "max(ceil(LUT/2), ceil(FF/2), MUXF5, MUXF6+MUXF7+MUXF8, ceil(MUXCY/2))",
         "devices": {dev: {"slices": s, "mult18": mu} for dev, (s, mu) in DEVICES.items()},
-        "blocks": [_entry(*bcr) for bcr in zip(blocks, components, results)],
+        "blocks": entries,
+        "groups": _groups(entries, groups),
     }
 
 
@@ -187,23 +205,26 @@ def _target_cell(entry):
     if t is None:
         return ""
     verdict = "met" if t["met"] else "**missed**"
-    return f"<= {t['slices']} sl, {t['mult18']} MULT: {verdict}"
+    mult = "" if t.get("mult18") is None else f", {t['mult18']} MULT"
+    return f"<= {t['slices']} sl{mult}: {verdict}"
 
 
 def readme_table(report):
     """The short results table of the README (block, slices, MULT18X18, cycles, paper)."""
     lines = [
-        "| block | slices (Yosys est.) | MULT18X18 | latency (cycles) "
+        "| block | slices (Yosys est.) | MULT18X18 | BRAM | latency (cycles) "
         "| paper Table 3 slices / MULT | target |",
-        "|---|---:|---:|---:|---|---|",
+        "|---|---:|---:|---:|---:|---|---|",
     ]
     for e in report["blocks"]:
         paper = e["paper"]
         paper_txt = "" if paper is None else f"{paper['slices']} / {paper['mult18']}"
         lat = e["latency_cycles"]
         lat_txt = "" if lat is None else (str(lat) if e["pipelined"] else f"<= {lat}")
-        lines.append(f"| {e['title']} | {e['slices']} | {e['cells']['mult18']} | {lat_txt} | "
-                     f"{paper_txt} | {_target_cell(e)} |")
+        lines.append(f"| {e['title']} | {e['slices']} | {e['cells']['mult18']} | "
+                     f"{e['cells']['bram']} | {lat_txt} | {paper_txt} | {_target_cell(e)} |")
+    for g in report.get("groups", []):
+        lines.append(f"| *sum:* {g['title']} | {g['slices']} | | | | | {_target_cell(g)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -224,8 +245,8 @@ def render_markdown(report):
         "## Cells",
         "",
         "| block | parameters | LUT1 | LUT2 | LUT3 | LUT4 | other LUT | LUT | FF | MULT18X18 "
-        "| MUXCY | XORCY | MUXF5 | MUXF6-8 | slices |",
-        "|---|---|" + "---:|" * 13,
+        "| MUXCY | XORCY | MUXF5 | MUXF6-8 | BRAM | slices |",
+        "|---|---|" + "---:|" * 14,
     ]
     for e in report["blocks"]:
         c = e["cells"]
@@ -234,7 +255,7 @@ def render_markdown(report):
             f"| {e['title']} | {params} | {c['lut1']} | {c['lut2']} | {c['lut3']} | {c['lut4']} "
             f"| {c['lut_other']} | {e['luts']} | {c['ff']} | {c['mult18']} | {c['muxcy']} "
             f"| {c['xorcy']} | {c['muxf5']} | {c['muxf6'] + c['muxf7'] + c['muxf8']} "
-            f"| {e['slices']} |")
+            f"| {c['bram']} | {e['slices']} |")
     out += ["", "## Utilisation", "",
             "| block | " + " | ".join(f"{d} slices | {d} MULT18X18" for d in report["devices"])
             + " |",

@@ -6,9 +6,9 @@ import os
 import pytest
 
 from gyrostab import cli
-from gyrostab.blocks import BLOCKS, block_by_name
+from gyrostab.blocks import BLOCKS, GROUPS, Group, block_by_name
 from gyrostab.report import (count_resources, run_report, write_report, readme_table,
-                             README_BEGIN, README_END, update_readme)
+                             README_BEGIN, README_END, update_readme, _groups)
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -23,6 +23,21 @@ def test_slice_estimate_formula():
     assert count_resources({"MUXCY": 7, "XORCY": 7}).slices == 4
     r = count_resources({"INV": 3, "LUT3": 1, "MULT18X18": 2, "BUFG": 1})
     assert (r.luts, r.mult18, r.other) == (4, 2, {"BUFG": 1})
+    # A dual-port distributed RAM bit takes both LUTs of a slice (UG331).
+    assert count_resources({"RAM16X1D": 3, "RAM16X1S": 1, "SRL16E": 1}).luts == 8
+
+
+def test_groups_sum_the_blocks_they_name():
+    entries = [{"name": "a", "slices": 7}, {"name": "b", "slices": 5}]
+    groups = [Group("a+b", ("a", "b"), 12), Group("a only", ("a",), 6),
+              Group("needs c", ("a", "c"), 100)]
+    assert _groups(entries, groups) == [
+        {"title": "a+b", "blocks": ["a", "b"], "slices": 12,
+         "target": {"slices": 12, "met": True}},
+        {"title": "a only", "blocks": ["a"], "slices": 7, "target": {"slices": 6, "met": False}},
+    ]
+    names = {b.name for b in BLOCKS}
+    assert all(set(g.blocks) <= names for g in GROUPS)
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +58,9 @@ def test_report_covers_every_block(report, tmp_path):
             assert f"{block.paper.slices} / {block.paper.mult18}" in md
     for e in report["blocks"]:
         assert e["slices"] > 0 and e["luts"] > 0 and e["cells"]["ff"] > 0
+    assert [g["title"] for g in report["groups"]] == [g.title for g in GROUPS]
+    for g in report["groups"]:
+        assert g["title"] in md
 
 
 @pytest.mark.synth
