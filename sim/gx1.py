@@ -328,6 +328,10 @@ class GX1Emulator:
         whether it was ignored (during a silence).
     stray_bytes : int
         Bytes heard that were not part of a continuous-mode command.
+    rx_edges : list of (int, int)
+        Every level the emulator put on the line and the cycle it did (a level set at cycle
+        ``c`` is first seen by the clock edge that ends cycle ``c``): a stimulus to replay in
+        another simulator.
     """
     def __init__(self, clk_freq, baud=115200, *, rate_source=None, accel=(0, 0, 0),
                  mag=(0, 0, 0), period=Fraction(3, 1000), tick_period=DEFAULT_TICK_PERIOD,
@@ -350,14 +354,21 @@ class GX1Emulator:
         self._accel, self._mag = tuple(accel), tuple(mag)
         self._faults = faults
         self._reply = reply
+        self._stop = None
         self.log = []
         self.commands = []
         self.stray_bytes = 0
+        self.rx_edges = []
         self._now = Fraction(0)         # the streamer's exact schedule, in cycles
         self._cycle = 0                 # the cycle it has reached
         self._pending = None            # a command heard and not yet answered
         self._command = None     # the command being streamed
         self._deaf = False
+
+    def stop_at(self, seconds):
+        """Start nothing new on the line from ``seconds`` on (a run's end, after which the
+        gateware can finish what it received)."""
+        self._stop = Fraction(seconds) * self._clk
 
     @property
     def packets(self):
@@ -384,13 +395,21 @@ class GX1Emulator:
             self._cycle += cycles
             await ctx.delay(cycles * self._clock_period)
 
+    def _stopped(self):
+        return self._stop is not None and self._now >= self._stop
+
+    def _drive(self, ctx, rx, level):
+        if not self.rx_edges or self.rx_edges[-1][1] != level:
+            self.rx_edges.append((self._cycle, level))
+        ctx.set(rx, level)
+
     async def _send(self, ctx, rx, wire):
         for byte, frame_error in wire:
             for level in [0] + [byte >> k & 1 for k in range(8)] + [int(not frame_error)]:
-                ctx.set(rx, level)
+                self._drive(ctx, rx, level)
                 await self._wait_until(ctx, self._now + self._bit)
             if frame_error:             # back to idle for a bit, so the next start is clean
-                ctx.set(rx, 1)
+                self._drive(ctx, rx, 1)
                 await self._wait_until(ctx, self._now + self._bit)
 
     def _packet(self, slot):
@@ -401,9 +420,9 @@ class GX1Emulator:
 
     def _stream(self, rx):
         async def process(ctx):
-            ctx.set(rx, 1)
+            self._drive(ctx, rx, 1)
             slot = None                 # next packet's slot time, in cycles; None: idle
-            while True:
+            while not self._stopped():
                 if self._pending is not None:
                     self._command, self._pending = self._pending, None
                     if self._reply:
@@ -418,7 +437,7 @@ class GX1Emulator:
                     await self._wait_until(ctx, self._now + self._bit)
                     continue
                 await self._wait_until(ctx, max(slot, self._now))
-                if self._pending is not None:
+                if self._pending is not None or self._stopped():
                     continue            # answer first, then this slot's packet
                 fault = self._faults.draw() if self._faults else None
                 if fault == "silence":

@@ -1,111 +1,22 @@
 """The whole sensor link (UART, continuous-mode handshake, parser, sensor interface) in pysim
-with the GX1 emulator of :mod:`sim.gx1` on its pins.
+with the GX1 emulator of :mod:`sim.gx1` on its pins (harness: :mod:`linkrun`).
 
-The clock is reduced to 5 cycles per bit at 115200 baud (576 kHz), the smallest divisor the
-receiver accepts, so that seconds of sensor traffic simulate in tens of seconds. The emulator
-logs every segment it put on the wire; what the gateware's parser must have seen is derived
-from that log alone (the bytes of the packets sent between a reply and the next silence),
-and :class:`sim.gx1.ReferenceParser` decides what the gateware must have delivered and counted.
+The emulator logs every segment it put on the wire; what the gateware's parser must have seen
+is derived from that log alone (the bytes of the packets sent between a reply and the next
+silence), and :class:`sim.gx1.ReferenceParser` decides what the gateware must have delivered
+and counted.
 """
 
-import random
 from collections import Counter
 from fractions import Fraction
 
-import pytest
 from amaranth.sim import Simulator
 
 from components import rejection
-from hdl.uart_gx1 import GX1Link, GX1Protocol, WORDS
+from hdl.uart_gx1 import GX1Link, GX1Protocol
+from linkrun import BAUD, CLK, run_link, parser_input, check_sets, random_rates
 from sim.gx1 import (GX1Emulator, FaultInjector, FAULT_KINDS, ReferenceParser,
                      continuous_command, encode_reply, decode_packet)
-
-
-BAUD = 115200
-CLK = 5 * BAUD                          # 576 kHz: 5 cycles per bit
-TIMEOUT = Fraction(1, 20)               # the default: 50 ms
-
-
-class Run:
-    """What a link run showed: packets (word lists), sensor sets (rates, dt) at each ``new``,
-    ``sensor_fault`` changes as ``(value, len(emulator.log))``, and the final counters."""
-    def __init__(self):
-        self.words, self.sets, self.fault_changes, self.counters = [], [], [], {}
-
-    @property
-    def packets(self):
-        assert [i for i, _ in self.words] == list(range(WORDS)) * (len(self.words) // WORDS)
-        return [[w for _, w in self.words[k:k + WORDS]]
-                for k in range(0, len(self.words), WORDS)]
-
-
-def run_link(dut, emulator, seconds):
-    run = Run()
-
-    async def words(ctx):
-        while True:
-            await ctx.posedge(dut.raw_valid)
-            run.words.append((ctx.get(dut.raw.index), ctx.get(dut.raw.word)))
-
-    async def sets(ctx):
-        while True:
-            await ctx.posedge(dut.new)
-            run.sets.append(([ctx.get(dut.rates[a]) for a in range(3)], ctx.get(dut.dt)))
-
-    async def status(ctx):
-        while True:
-            value, = await ctx.changed(dut.sensor_fault)
-            run.fault_changes.append((value, len(emulator.log)))
-
-    async def main(ctx):
-        await ctx.delay(round(seconds * CLK) * 1e-6)
-        for name in ("good", "checksum_errors", "framing_errors", "skipped", "timeouts",
-                     "overruns", "streaming", "sensor_fault"):
-            run.counters[name] = ctx.get(getattr(dut, name))
-
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    emulator.add_to(sim, rx=dut.rx, tx=dut.tx)
-    for bench in (words, sets, status):
-        sim.add_testbench(bench, background=True)
-    sim.add_testbench(main)
-    sim.run()
-    return run
-
-
-def parser_input(emulator):
-    """The bytes the parser must have received: those of the packets sent while the gateware
-    streamed, i.e. after each reply up to the next silence, with their framing-error flags."""
-    data, errors, streaming = bytearray(), [], False
-    for segment in emulator.log:
-        if segment.kind == "reply":
-            streaming = True
-        elif segment.kind == "silence":
-            streaming = False
-        elif streaming:
-            for byte, frame_error in segment.wire:
-                if frame_error:
-                    errors.append(len(data))
-                data.append(byte)
-    return bytes(data), errors
-
-
-def check_sets(dut, run):
-    """Rates and dt at every ``new`` equal the exact conversion of the delivered words."""
-    gain = Fraction(8500, 32_768_000)                   # GX1 protocol, GyroGainScale 8500
-    rate_lsb = Fraction(1, 1 << dut.sensor.rate_frac_bits)
-    packets = run.packets
-    assert len(run.sets) == len(packets)
-    for k, (words, (rates, dt)) in enumerate(zip(packets, run.sets)):
-        raw = [w - (1 << 16) if w & 0x8000 else w for w in words[6:9]]
-        assert [r * rate_lsb for r in rates] == [c * gain for c in raw]
-        delta = 0 if k == 0 else (words[9] - packets[k - 1][9]) % (1 << 16)
-        assert dt == delta * dut.sensor.tick_scale
-
-
-def random_rates(seed):
-    rng = random.Random(seed)
-    return lambda t: tuple(rng.uniform(-8.0, 8.0) for _ in range(3))   # GX1 range: 300 deg/s
 
 
 def test_handshake_then_every_packet_at_333_hz():
@@ -118,9 +29,8 @@ def test_handshake_then_every_packet_at_333_hz():
     assert [s.kind for s in emulator.log[:2]] == ["reply", "packet"]
     sent = emulator.packets
     assert len(sent) >= 60                      # 0.2 s at 333 Hz, back to back with the reply
-    # Every field of every packet arrives unchanged, in order; the last may still be in flight.
-    assert run.packets == [s.packet.words for s in sent][:len(run.packets)]
-    assert len(run.packets) >= len(sent) - 1
+    # Every field of every packet arrives unchanged, in order.
+    assert run.packets == [s.packet.words for s in sent]
     assert run.counters == {"good": len(run.packets), "checksum_errors": 0,
                             "framing_errors": 0, "skipped": 0, "timeouts": 0, "overruns": 0,
                             "streaming": 1, "sensor_fault": 0}
@@ -152,7 +62,7 @@ def test_silence_raises_sensor_fault_and_the_command_is_resent():
     # the others arrived.
     streamed = [s.packet.words for s in emulator.log[1:silence]] + [
         s.packet.words for s in emulator.log[heard[1][1] + 1:]]
-    assert run.packets == streamed[:len(run.packets)] and len(run.packets) >= len(streamed) - 1
+    assert run.packets == streamed
     check_sets(dut, run)
 
 
@@ -170,8 +80,8 @@ def test_sensor_without_reply():
     emulator = GX1Emulator(CLK, BAUD, reply=False)
     run = run_link(dut, emulator, 0.1)
     assert len(emulator.commands) == 1 and run.counters["timeouts"] == 0
-    assert run.packets == [s.packet.words for s in emulator.packets][:len(run.packets)]
-    assert len(run.packets) >= len(emulator.packets) - 1 >= 25
+    assert run.packets == [s.packet.words for s in emulator.packets]
+    assert len(run.packets) >= 25
 
 
 def test_ten_seconds_at_333_hz_with_faults(capsys):
@@ -192,8 +102,7 @@ def test_ten_seconds_at_333_hz_with_faults(capsys):
     assert run.counters["timeouts"] == len(emulator.commands) - 1
     assert run.counters["overruns"] == 0 and emulator.stray_bytes == 0
 
-    # What the parser saw follows from the log; the reference parser decides the rest, except
-    # for a candidate still incomplete when the run stopped.
+    # What the parser saw follows from the log; the reference parser decides the rest.
     data, errors = parser_input(emulator)
     reference = ReferenceParser()
     want = [p.words for p in reference.feed_all(data, errors)]
@@ -216,7 +125,7 @@ def test_ten_seconds_at_333_hz_with_faults(capsys):
     assert all(decode_packet(bytes([0x03]) + b"".join(
         x.to_bytes(2, "big") for x in w + [(3 + sum(w)) & 0xffff])) for w in run.packets)
     missing = [w for w in clean if w not in run.packets]
-    assert len(missing) <= 2 * len(false) + 1          # + the one in flight at the end
+    assert len(missing) <= 2 * len(false)
     intact = [w for w in run.packets if w in damaged]
     faults_seen = Counter(s.fault for s in log if s.fault)
     with capsys.disabled():

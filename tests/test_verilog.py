@@ -1,8 +1,10 @@
-"""The emitted Verilog: every registered block converts, lints in Icarus, and the float units'
-Verilog, simulated by Icarus Verilog, matches the bit-accurate model."""
+"""The emitted Verilog: every registered block converts, lints in Icarus; the float units'
+Verilog, simulated by Icarus Verilog, matches the bit-accurate model, and the GX1 link's
+replays a pysim run with the sensor emulator."""
 
 import shutil
 import subprocess
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -12,7 +14,10 @@ from gyrostab.blocks import BLOCKS
 from gyrostab.verilog import emit_verilog
 from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFloat,
                         FloatToFixed)
+from hdl.uart_gx1 import GX1Link
+from linkrun import BAUD, CLK, run_link, run_cycles, random_rates
 from sim import fpmodel
+from sim.gx1 import GX1Emulator, FaultInjector, FAULT_KINDS
 from vectors import corner_pairs, random_pairs, pack_operands, pack_results, model_add
 
 
@@ -133,3 +138,88 @@ def test_icarus_converters_match_model(tmp_path):
     values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
     assert saturated.any()
     assert got == [(int(v) & ((1 << n) - 1)) | int(s) << n for v, s in zip(values, saturated)]
+
+
+LINK_TESTBENCH = """\
+`timescale 1ns/1ps
+module tb;
+  reg clk = 0, rst = 0, rx = 1;
+  wire tx, raw_valid, new_set, streaming, sensor_fault;
+  wire [19:0] raw;
+  wire [3*{rw}-1:0] rates;
+  wire [{dw}-1:0] dt;
+  wire [15:0] good, checksum_errors, framing_errors, skipped, timeouts, overruns;
+  gx1_link dut(.clk(clk), .rst(rst), .rx(rx), .tx(tx), .raw(raw), .raw_valid(raw_valid),
+               .rates(rates), .dt(dt), .\\new (new_set), .streaming(streaming),
+               .sensor_fault(sensor_fault), .good(good), .checksum_errors(checksum_errors),
+               .framing_errors(framing_errors), .skipped(skipped), .timeouts(timeouts),
+               .overruns(overruns));
+  // Edges at 10k + 5 ns; the stimulus changes rx at 10c ns and the outputs are sampled at the
+  // falling edges, half a cycle after the rising one, as in the pysim run.
+  always #5 clk = ~clk;
+  reg [31:0] at [0:{n}-1];
+  reg level [0:{n}-1];
+  integer k, fd;
+  always @(negedge clk) begin
+    if (raw_valid) $fwrite(fd, "w %0d %0d\\n", raw[19:16], raw[15:0]);
+    if (new_set) $fwrite(fd, "s %0d %0d %0d %0d\\n", $signed(rates[{rw}-1:0]),
+                         $signed(rates[2*{rw}-1:{rw}]), $signed(rates[3*{rw}-1:2*{rw}]), dt);
+  end
+  initial begin
+    $readmemh("at.hex", at);
+    $readmemh("level.hex", level);
+    fd = $fopen("out.txt", "w");
+    for (k = 0; k < {n}; k = k + 1) begin
+      #(at[k] * 10 - $time);
+      rx = level[k];
+    end
+    #({cycles} * 10 + 1 - $time);
+    $fwrite(fd, "c %0d %0d %0d %0d %0d %0d %0d %0d\\n", good, checksum_errors, framing_errors,
+            skipped, timeouts, overruns, streaming, sensor_fault);
+    $fclose(fd);
+    $finish;
+  end
+endmodule
+"""
+
+
+@needs_iverilog
+def test_icarus_link_replays_the_pysim_run(tmp_path):
+    """The GX1 link's Verilog, driven in Icarus by the line the emulator drove in a pysim run
+    (with faults, a silence and a re-sent command), delivers the same words and sensor sets
+    and ends with the same counters."""
+    seconds = 0.25
+    # A short timeout, so that a 30 ms silence makes the link re-send within the run.
+    dut = GX1Link(CLK, BAUD, timeout=Fraction(1, 100))
+    faults = FaultInjector(0.2, FAULT_KINDS[:-1], seed=4, silence=Fraction(3, 100),
+                           script={20: "silence"})
+    emulator = GX1Emulator(CLK, BAUD, rate_source=random_rates(5), faults=faults)
+    run = run_link(dut, emulator, seconds)
+    assert run.counters["timeouts"] >= 2 and run.counters["checksum_errors"] >= 3
+    assert run.counters["framing_errors"] >= 1 and len(run.packets) >= 40
+
+    (tmp_path / "gx1_link.v").write_text(verilog.convert(
+        GX1Link(CLK, BAUD, timeout=Fraction(1, 100)), name="gx1_link"))
+    (tmp_path / "at.hex").write_text("".join(f"{c:08x}\n" for c, _ in emulator.rx_edges))
+    (tmp_path / "level.hex").write_text("".join(f"{v}\n" for _, v in emulator.rx_edges))
+    (tmp_path / "tb.v").write_text(LINK_TESTBENCH.format(
+        n=len(emulator.rx_edges), cycles=run_cycles(seconds),
+        rw=dut.rates.shape().elem_shape.width, dw=dut.dt.shape().width))
+    subprocess.run([IVERILOG, "-g2005", "-o", "sim", "tb.v", "gx1_link.v"], cwd=tmp_path,
+                   check=True)
+    subprocess.run(["vvp", "-n", "sim"], cwd=tmp_path, check=True, capture_output=True)
+    words, sets, counters = [], [], None
+    for line in (tmp_path / "out.txt").read_text().splitlines():
+        tag, *fields = line.split()
+        values = [int(f) for f in fields]
+        if tag == "w":
+            words.append(tuple(values))
+        elif tag == "s":
+            sets.append((values[:3], values[3]))
+        else:
+            counters = values
+    assert words == run.words
+    assert sets == run.sets
+    assert counters == [run.counters[k] for k in ("good", "checksum_errors", "framing_errors",
+                                                  "skipped", "timeouts", "overruns",
+                                                  "streaming", "sensor_fault")]

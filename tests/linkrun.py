@@ -1,0 +1,111 @@
+"""Harness for the sensor link in pysim with the GX1 emulator on its pins.
+
+The clock is reduced to 5 cycles per bit at 115200 baud (576 kHz), the smallest divisor the
+receiver accepts, so that seconds of sensor traffic simulate in tens of seconds.
+"""
+
+import random
+from fractions import Fraction
+
+from amaranth.sim import Simulator
+
+from hdl.uart_gx1 import WORDS
+
+
+BAUD = 115200
+CLK = 5 * BAUD                          # 576 kHz: 5 cycles per bit
+
+
+class Run:
+    """What a link run showed: packets (word lists), sensor sets (rates, dt) at each ``new``,
+    ``sensor_fault`` changes as ``(value, len(emulator.log))``, and the final counters."""
+    def __init__(self):
+        self.words, self.sets, self.fault_changes, self.counters = [], [], [], {}
+
+    @property
+    def packets(self):
+        assert [i for i, _ in self.words] == list(range(WORDS)) * (len(self.words) // WORDS)
+        return [[w for _, w in self.words[k:k + WORDS]]
+                for k in range(0, len(self.words), WORDS)]
+
+
+#: Quiet time at the end of a run, in which the emulator finishes the segment it was sending
+#: (a packet with a garbage burst: 52 bytes, 4.5 ms) and the gateware what it received.
+QUIET = Fraction(1, 100)
+
+
+def run_link(dut, emulator, seconds):
+    """Simulate ``dut`` with ``emulator`` on its pins: the emulator starts nothing new after
+    ``seconds``, and the run ends :data:`QUIET` later."""
+    run = Run()
+    emulator.stop_at(seconds)
+
+    async def words(ctx):
+        while True:
+            await ctx.posedge(dut.raw_valid)
+            run.words.append((ctx.get(dut.raw.index), ctx.get(dut.raw.word)))
+
+    async def sets(ctx):
+        while True:
+            await ctx.posedge(dut.new)
+            run.sets.append(([ctx.get(dut.rates[a]) for a in range(3)], ctx.get(dut.dt)))
+
+    async def status(ctx):
+        while True:
+            value, = await ctx.changed(dut.sensor_fault)
+            run.fault_changes.append((value, len(emulator.log)))
+
+    async def main(ctx):
+        await ctx.delay(run_cycles(seconds) * 1e-6)
+        for name in ("good", "checksum_errors", "framing_errors", "skipped", "timeouts",
+                     "overruns", "streaming", "sensor_fault"):
+            run.counters[name] = ctx.get(getattr(dut, name))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    emulator.add_to(sim, rx=dut.rx, tx=dut.tx)
+    for bench in (words, sets, status):
+        sim.add_testbench(bench, background=True)
+    sim.add_testbench(main)
+    sim.run()
+    return run
+
+
+def run_cycles(seconds):
+    """The cycles :func:`run_link` simulates for a run of ``seconds``."""
+    return round((Fraction(seconds) + QUIET) * CLK)
+
+
+def parser_input(emulator):
+    """The bytes the parser must have received: those of the packets sent while the gateware
+    streamed, i.e. after each reply up to the next silence, with their framing-error flags."""
+    data, errors, streaming = bytearray(), [], False
+    for segment in emulator.log:
+        if segment.kind == "reply":
+            streaming = True
+        elif segment.kind == "silence":
+            streaming = False
+        elif streaming:
+            for byte, frame_error in segment.wire:
+                if frame_error:
+                    errors.append(len(data))
+                data.append(byte)
+    return bytes(data), errors
+
+
+def check_sets(dut, run):
+    """Rates and dt at every ``new`` equal the exact conversion of the delivered words."""
+    gain = Fraction(8500, 32_768_000)                   # GX1 protocol, GyroGainScale 8500
+    rate_lsb = Fraction(1, 1 << dut.sensor.rate_frac_bits)
+    packets = run.packets
+    assert len(run.sets) == len(packets)
+    for k, (words, (rates, dt)) in enumerate(zip(packets, run.sets)):
+        raw = [w - (1 << 16) if w & 0x8000 else w for w in words[6:9]]
+        assert [r * rate_lsb for r in rates] == [c * gain for c in raw]
+        delta = 0 if k == 0 else (words[9] - packets[k - 1][9]) % (1 << 16)
+        assert dt == delta * dut.sensor.tick_scale
+
+
+def random_rates(seed):
+    rng = random.Random(seed)
+    return lambda t: tuple(rng.uniform(-8.0, 8.0) for _ in range(3))   # GX1 range: 300 deg/s
