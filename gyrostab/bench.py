@@ -61,9 +61,39 @@ def bench_pysim(n=2000, fmt=FloatFormat(), seed=0):
     return results
 
 
+def bench_link(seconds=0.5, baud=115200, cycles_per_bit=5):
+    """The GX1 link with the sensor emulator on its pins in pysim, at the reduced clock the
+    tests use: simulated cycles per second and sensor seconds per wall-clock second."""
+    from amaranth.sim import Simulator
+    from hdl.uart_gx1 import GX1Link
+    from sim.gx1 import GX1Emulator, FaultInjector
+    clk = cycles_per_bit * baud
+    dut = GX1Link(clk, baud)
+    emulator = GX1Emulator(clk, baud, faults=FaultInjector(0.05, seed=0,
+                                                           kinds=("flip", "garbage")))
+    cycles = round(seconds * clk)
+
+    async def testbench(ctx):
+        await ctx.delay(cycles * 1e-6)
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    emulator.add_to(sim, rx=dut.rx, tx=dut.tx)
+    sim.add_testbench(testbench)
+    start = time.perf_counter()
+    sim.run()
+    elapsed = time.perf_counter() - start
+    return {"clk_freq": clk, "cycles_per_s": cycles / elapsed,
+            "realtime_factor": seconds / elapsed, "packets": len(emulator.packets)}
+
+
 def main(args):
     model = bench_model(args.model_ops)
     print(f"model  add: {model['add_per_s'] / 1e6:6.2f} M op/s   "
           f"mul: {model['mul_per_s'] / 1e6:6.2f} M op/s   (goal >= 1 M op/s each)")
     for name, r in bench_pysim(args.pysim_ops).items():
         print(f"pysim  {name:20s} {r['operations_per_s']:9.0f} op/s")
+    link = bench_link()
+    print(f"pysim  gx1_link + emulator  {link['cycles_per_s']:9.0f} cycles/s at "
+          f"{link['clk_freq'] / 1e3:.0f} kHz: {link['realtime_factor']:.3f} x real time "
+          f"({link['packets']} packets)")
