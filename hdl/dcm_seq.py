@@ -1,0 +1,299 @@
+"""The sequential direction-cosine-matrix engine (paper, "Deriving Attitude" eqs. 5-9 and
+"Calculating Attitude").
+
+Each update takes one sensor data set (bias-corrected rates and dt, fixed point), and
+
+1. rounds the rates and dt to the float format and multiplies them: ``theta = omega dt``;
+2. propagates ``C <- C (I + Theta x)`` (eq. 8) in the paper's direct form: every element is
+   the dot product of a row of ``C`` with a column of ``I + Theta x``, whose three products
+   (a one and two angles, one negated) are summed left to right, ``(t1 + t2) + t3``;
+3. reads roll = C32, pitch = -C31 and yaw = C21 (eq. 9 with the paper's small angles) into
+   signed fixed point.
+
+This is exactly the computation of :mod:`sim.attitude`, the golden model, rounding for
+rounding; the model is written from the equations, not from this schedule.
+
+``architecture="paper"`` is the paper's: "the matrix multiplication is subdivided first into a
+series of dot products and then into a series of additions, each of which is carried out
+sequentially using the same hardware". The three products of a dot product run at once on
+three float multipliers (which also form the increments), the two additions one after the other
+on one pipelined float adder. The matrix sits in registers; the engine always works on the
+first row and, when a row is done, rotates the rows up and puts the new row last, so that no
+operand needs a row multiplexer. About 85 cycles per update.
+"""
+
+from amaranth.hdl import Module, Signal, Const, Mux, signed
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from .bias import sample_layout
+from .formats import FloatFormat, FixedFormat, check_float_format, check_fixed_format
+from .fpmath import FloatAdd, FloatMul, FixedToFloat, FloatToFixed
+
+
+__all__ = ["ARCHITECTURES", "euler_layout", "DCMEngine"]
+
+
+ARCHITECTURES = ("paper",)
+
+
+def euler_layout(angle):
+    """Roll, pitch and yaw in fixed point ``angle``, and whether any saturated."""
+    return data.StructLayout({"roll": signed(angle.width), "pitch": signed(angle.width),
+                              "yaw": signed(angle.width), "saturated": 1})
+
+
+def _float_const(fmt, value):
+    """The word of ``value`` in ``fmt`` for 0 and powers of two (what the engine needs)."""
+    if value == 0:
+        return 0
+    exp = fmt.bias
+    while abs(value) > 1:
+        value, exp = value / 2, exp + 1
+    while abs(value) < 1:
+        value, exp = value * 2, exp - 1
+    assert abs(value) == 1 and 0 < exp <= fmt.max_exp
+    return (value < 0) << (fmt.width - 1) | exp << fmt.frac_bits
+
+
+class DCMEngine(wiring.Component):
+    """Propagates the direction cosine matrix once per data set; see the module docstring.
+
+    Parameters
+    ----------
+    fmt : FloatFormat
+        The float format of the matrix and the arithmetic (the paper's: 6-bit exponent,
+        18-bit mantissa).
+    architecture : str
+        One of :data:`ARCHITECTURES`.
+    rate_fixed, dt_fixed : FixedFormat
+        Formats of the corrected rates and of dt (:func:`sim.attitude.corrected_format`,
+        :func:`sim.attitude.dt_format`); dt is unsigned, one bit narrower than ``dt_fixed``.
+    angle : FixedFormat
+        Format of the Euler angles (default Q2.14: "angular precision, in radians, beyond 14
+        bits will have no impact", Control Loop).
+
+    Members
+    -------
+    i : ``In(stream.Signature(sample_layout(rate_fixed.width, dt_fixed.width - 1)))``
+        Data sets; taken when the previous update has finished.
+    o : ``Out(stream.Signature(euler_layout(angle)))``
+        The angles after each update.
+    matrix : ``Out(ArrayLayout(fmt.width, 9))``
+        The matrix, row by row (initially the identity: a level start), updated with ``o``.
+    overflow : ``Out(1)``
+        Sticky: some float operation saturated.
+    """
+    def __init__(self, fmt=FloatFormat(), architecture="paper", *, rate_fixed, dt_fixed,
+                 angle=FixedFormat(2, 14)):
+        check_float_format(fmt)
+        if architecture not in ARCHITECTURES:
+            raise ValueError(f"architecture must be one of {', '.join(map(repr, ARCHITECTURES))}"
+                             f", not {architecture!r}")
+        check_fixed_format(rate_fixed)
+        check_fixed_format(dt_fixed)
+        check_fixed_format(angle)
+        self._fmt = fmt
+        self._architecture = architecture
+        self._rate_fixed, self._dt_fixed, self._angle = rate_fixed, dt_fixed, angle
+        identity = [_float_const(fmt, 1 if r == c else 0) for r in range(3) for c in range(3)]
+        super().__init__({
+            "i": In(stream.Signature(sample_layout(rate_fixed.width, dt_fixed.width - 1))),
+            "o": Out(stream.Signature(euler_layout(angle))),
+            "matrix": Out(data.ArrayLayout(fmt.width, 9), init=identity),
+            "overflow": Out(1),
+        })
+
+    @property
+    def fmt(self):
+        return self._fmt
+
+    @property
+    def architecture(self):
+        return self._architecture
+
+    def elaborate(self, platform):
+        m = Module()
+        fmt = self._fmt
+        sign_bit = 1 << (fmt.width - 1)
+        one = Const(_float_const(fmt, 1), fmt.width)
+
+        m.submodules.cvt_rate = cvt_rate = FixedToFloat(self._rate_fixed, fmt)
+        m.submodules.cvt_dt = cvt_dt = FixedToFloat(self._dt_fixed, fmt)
+        muls = [FloatMul(fmt) for _ in range(3)]
+        for k, mul in enumerate(muls):
+            m.submodules[f"mul{k}"] = mul
+        m.submodules.add = add = FloatAdd(fmt, "parallel")
+        m.submodules.to_fixed = to_fixed = FloatToFixed(fmt, self._angle)
+
+        c = [self.matrix[k] for k in range(9)]
+        rates = [Signal(signed(self._rate_fixed.width), name=f"rate{k}") for k in range(3)]
+        dt = Signal(self._dt_fixed.width - 1)
+        theta = [Signal(fmt.width, name=f"theta{k}") for k in range(3)]   # omega, then theta
+        dtf = Signal(fmt.width)
+        new = [Signal(fmt.width, name=f"new{k}") for k in range(2)]
+        angles = [Signal(signed(self._angle.width), name=n) for n in ("roll", "pitch", "yaw")]
+        saturated = Signal()
+        row = Signal(range(3))
+        col = Signal(range(3))
+        issued = Signal(range(4))
+        taken = Signal(range(4))
+        dt_issued, dt_taken = Signal(), Signal()
+
+        def flag(result):
+            with m.If(result.overflow):
+                m.d.sync += self.overflow.eq(1)
+
+        # Column ``col`` of I + Theta x, entry i: [[1, -tz, ty], [tz, 1, -tx], [-ty, tx, 1]].
+        tx, ty, tz = theta
+        neg = lambda w: w ^ sign_bit
+        column = [
+            [one, neg(tz), ty],
+            [tz, one, neg(tx)],
+            [neg(ty), tx, one],
+        ]
+
+        def select(entries):
+            return Mux(col == 0, entries[0], Mux(col == 1, entries[1], entries[2]))
+
+        with m.FSM():
+            with m.State("IDLE"):
+                m.d.comb += self.i.ready.eq(1)
+                with m.If(self.i.valid):
+                    m.d.sync += [r.eq(self.i.payload.rates[k]) for k, r in enumerate(rates)]
+                    m.d.sync += [dt.eq(self.i.payload.dt), issued.eq(0), taken.eq(0),
+                                 dt_issued.eq(0), dt_taken.eq(0)]
+                    m.next = "CONVERT"
+
+            with m.State("CONVERT"):
+                # The three rates through one converter, dt through the other.
+                m.d.comb += [
+                    cvt_rate.i.valid.eq(issued != 3),
+                    cvt_rate.i.payload.eq(Mux(issued == 0, rates[0],
+                                              Mux(issued == 1, rates[1], rates[2]))),
+                    cvt_rate.o.ready.eq(1),
+                    cvt_dt.i.valid.eq(~dt_issued),
+                    cvt_dt.i.payload.eq(dt),
+                    cvt_dt.o.ready.eq(1),
+                ]
+                with m.If(cvt_rate.i.valid & cvt_rate.i.ready):
+                    m.d.sync += issued.eq(issued + 1)
+                with m.If(cvt_dt.i.valid & cvt_dt.i.ready):
+                    m.d.sync += dt_issued.eq(1)
+                with m.If(cvt_rate.o.valid):
+                    flag(cvt_rate.o.payload)
+                    m.d.sync += taken.eq(taken + 1)
+                    for k in range(3):
+                        with m.If(taken == k):
+                            m.d.sync += theta[k].eq(cvt_rate.o.payload.value)
+                with m.If(cvt_dt.o.valid):
+                    flag(cvt_dt.o.payload)
+                    m.d.sync += [dtf.eq(cvt_dt.o.payload.value), dt_taken.eq(1)]
+                with m.If((taken == 3) & dt_taken):
+                    m.next = "THETA"
+
+            with m.State("THETA"):
+                for k, mul in enumerate(muls):
+                    m.d.comb += [mul.i.valid.eq(1), mul.i.payload.a.eq(theta[k]),
+                                 mul.i.payload.b.eq(dtf)]
+                with m.If(muls[0].i.ready):     # the multipliers run in lockstep
+                    m.next = "THETA_TAKE"
+
+            with m.State("THETA_TAKE"):
+                for k, mul in enumerate(muls):
+                    m.d.comb += mul.o.ready.eq(1)
+                    with m.If(mul.o.valid):
+                        flag(mul.o.payload)
+                        m.d.sync += theta[k].eq(mul.o.payload.value)
+                with m.If(muls[0].o.valid):
+                    m.d.sync += [row.eq(0), col.eq(0)]
+                    m.next = "PRODUCTS"
+
+            # One element of the new first row: the products C[0, i] x M[i, col] ...
+            with m.State("PRODUCTS"):
+                for k, mul in enumerate(muls):
+                    m.d.comb += [mul.i.valid.eq(1), mul.i.payload.a.eq(c[k]),
+                                 mul.i.payload.b.eq(select(column[k]))]
+                with m.If(muls[0].i.ready):
+                    m.next = "SUM1"
+            # ... t1 + t2 ...
+            with m.State("SUM1"):
+                both = muls[0].o.valid & muls[1].o.valid
+                m.d.comb += [
+                    add.i.valid.eq(both),
+                    add.i.payload.a.eq(muls[0].o.payload.value),
+                    add.i.payload.b.eq(muls[1].o.payload.value),
+                    muls[0].o.ready.eq(both & add.i.ready),
+                    muls[1].o.ready.eq(both & add.i.ready),
+                ]
+                with m.If(both & add.i.ready):
+                    flag(muls[0].o.payload)
+                    flag(muls[1].o.payload)
+                    m.next = "SUM2"
+            # ... + t3, the third product waiting in its multiplier meanwhile ...
+            with m.State("SUM2"):
+                # Taking the adder's result lets its pipeline advance, so it takes the new
+                # operands in the same cycle.
+                both = add.o.valid & muls[2].o.valid
+                m.d.comb += [
+                    add.i.valid.eq(both),
+                    add.i.payload.a.eq(add.o.payload.value),
+                    add.i.payload.b.eq(muls[2].o.payload.value),
+                    add.o.ready.eq(both),
+                    muls[2].o.ready.eq(both),
+                ]
+                with m.If(both):
+                    flag(add.o.payload)
+                    flag(muls[2].o.payload)
+                    m.next = "STORE"
+            # ... and the element is done. After the third, the rows rotate up.
+            with m.State("STORE"):
+                m.d.comb += add.o.ready.eq(1)
+                with m.If(add.o.valid):
+                    value = add.o.payload.value
+                    flag(add.o.payload)
+                    m.d.sync += col.eq(col + 1)
+                    for k in range(2):
+                        with m.If(col == k):
+                            m.d.sync += new[k].eq(value)
+                    m.next = "PRODUCTS"
+                    with m.If(col == 2):
+                        m.d.sync += [c[k].eq(c[k + 3]) for k in range(6)]
+                        m.d.sync += [c[6].eq(new[0]), c[7].eq(new[1]), c[8].eq(value),
+                                     col.eq(0), row.eq(row + 1), issued.eq(0), taken.eq(0)]
+                        with m.If(row == 2):
+                            m.next = "EULER"
+
+            # Roll C32, pitch -C31, yaw C21 through one converter.
+            with m.State("EULER"):
+                sources = [c[7], neg(c[6]), c[3]]
+                m.d.comb += [
+                    to_fixed.i.valid.eq(issued != 3),
+                    to_fixed.i.payload.eq(Mux(issued == 0, sources[0],
+                                              Mux(issued == 1, sources[1], sources[2]))),
+                    to_fixed.o.ready.eq(1),
+                ]
+                with m.If(to_fixed.i.valid & to_fixed.i.ready):
+                    m.d.sync += issued.eq(issued + 1)
+                with m.If(to_fixed.o.valid):
+                    m.d.sync += taken.eq(taken + 1)
+                    with m.If(to_fixed.o.payload.saturated):
+                        m.d.sync += saturated.eq(1)
+                    for k in range(3):
+                        with m.If(taken == k):
+                            m.d.sync += angles[k].eq(to_fixed.o.payload.value)
+                with m.If(taken == 3):
+                    m.next = "OUTPUT"
+
+            with m.State("OUTPUT"):
+                m.d.comb += [
+                    self.o.valid.eq(1),
+                    self.o.payload.roll.eq(angles[0]),
+                    self.o.payload.pitch.eq(angles[1]),
+                    self.o.payload.yaw.eq(angles[2]),
+                    self.o.payload.saturated.eq(saturated),
+                ]
+                with m.If(self.o.ready):
+                    m.d.sync += saturated.eq(0)
+                    m.next = "IDLE"
+        return m

@@ -1,0 +1,260 @@
+"""Bit-accurate model of the attitude core, its float64 reference, and the exact attitude of an
+analytic motion (paper: "Bias Compensation", "Deriving Attitude", "Calculating Attitude").
+
+The core, step by step, as the gateware computes it:
+
+1. **Bias** (eq. 10): the first ``2**b`` rate samples of each axis are summed; the bias is the
+   sum shifted by ``b`` with every fraction bit kept, so a corrected rate is the exact integer
+   ``(rate << b) - sum`` with ``b`` more fraction bits than the sensor's (:func:`correct`).
+2. **Increment**: the corrected rates and dt are rounded to the float format and multiplied,
+   ``theta_i = float(omega_i) * float(dt)`` (:func:`increments`).
+3. **Propagation** (eq. 8): ``C <- C (I + Theta x)``, in the direct form of the paper: each of
+   the nine elements is the dot product of a row of ``C`` with a column of ``I + Theta x``,
+   three products (the ones and the negated angles are float words like any other) summed
+   left to right, ``(t1 + t2) + t3`` (:func:`dcm_step`). Every operation rounds.
+4. **Euler** (eq. 9, small angles): roll = C32, pitch = -C31, yaw = C21, rounded to signed fixed
+   point with ``angle.frac_bits`` fraction bits (:func:`euler`).
+
+Every function works on numpy arrays with any leading batch shape, so that many runs (formats
+aside) go at once. The float arithmetic is :mod:`sim.fpmodel`'s; nothing here is taken from
+the gateware.
+"""
+
+import math
+from fractions import Fraction
+
+import numpy as np
+
+from hdl.formats import FloatFormat, FixedFormat, check_float_format
+from sim import fpmodel
+
+
+__all__ = ["DEFAULT_SAMPLE_RATE", "DEFAULT_INIT_PERIOD", "bias_bits", "modified_init_period",
+           "corrected_format", "dt_format", "correct", "identity", "increments", "dcm_step",
+           "propagate", "euler", "EULER_INDEX", "reference_propagate", "Motion", "fig7_motion",
+           "dcm_from_euler"]
+
+
+#: The GX1 streams one packet per timer tick of 3 ms ("Inertial Interface"): 333 Hz.
+DEFAULT_SAMPLE_RATE = Fraction(1000, 3)
+#: Bias Compensation: the issue's default initialisation period, 50 s (the Allan-variance
+#: choice); the paper's text says "50 minute", which is ``init_period=3000``.
+DEFAULT_INIT_PERIOD = Fraction(50)
+_MAX_BIAS_BITS = 32
+
+
+def _positive(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, Fraction, str)):
+        raise TypeError(f"{name} must be a number, not {value!r}")
+    value = Fraction(value)
+    if value <= 0:
+        raise ValueError(f"{name} must be positive, not {value}")
+    return value
+
+
+def bias_bits(init_period=DEFAULT_INIT_PERIOD, sample_rate=DEFAULT_SAMPLE_RATE):
+    """``b_i = ceil(log2(T_i * f))`` of eq. 10, exactly: the smallest ``b`` with
+    ``2**b >= T_i * f``.
+
+    Raises
+    ------
+    TypeError, ValueError
+        If either argument is not a positive number, or ``b_i`` exceeds 32.
+    """
+    n = _positive("init_period", init_period) * _positive("sample_rate", sample_rate)
+    b = (math.ceil(n) - 1).bit_length()
+    if b > _MAX_BIAS_BITS:
+        raise ValueError(f"init_period x sample_rate = {float(n):.6g} samples needs "
+                         f"b_i = {b} > {_MAX_BIAS_BITS} bits")
+    return b
+
+
+def modified_init_period(b, sample_rate=DEFAULT_SAMPLE_RATE):
+    """``T'_i = 2**b_i / f`` of eq. 10, in seconds (a Fraction)."""
+    return Fraction(1 << b) / _positive("sample_rate", sample_rate)
+
+
+def corrected_format(rate_width=21, rate_frac_bits=16, b=0):
+    """The fixed-point format of corrected rates: the sensor interface's rates (signed,
+    ``rate_width`` bits, ``rate_frac_bits`` fraction bits) minus a bias of the same range,
+    with the ``b`` fraction bits of the mean: one more integer bit, ``b`` more fraction bits."""
+    return FixedFormat(rate_width - rate_frac_bits + 1, rate_frac_bits + b)
+
+
+def dt_format(dt_width=18, time_scale_bits=10):
+    """dt (unsigned, ``dt_width`` bits, ``time_scale_bits`` fraction bits) as a signed
+    fixed-point format: a zero sign bit in front."""
+    return FixedFormat(dt_width - time_scale_bits + 1, time_scale_bits)
+
+
+def correct(rates, b):
+    """Bias compensation of eq. 10 on sensor-interface rates ``rates`` (integers, shape
+    ``(n, 3)``): ``(sum, corrected)`` with ``sum`` the exact sums of the first ``2**b`` samples
+    and ``corrected = (rates[2**b:] << b) - sum``, the corrected rates with ``b`` more fraction
+    bits. Raises ValueError if there are fewer than ``2**b`` samples."""
+    rates = np.asarray(rates, np.int64)
+    n = 1 << b
+    if len(rates) < n:
+        raise ValueError(f"rates must hold at least 2**b = {n} samples, not {len(rates)}")
+    total = rates[:n].sum(axis=0)
+    return total, (rates[n:] << b) - total
+
+
+def identity(fmt):
+    """The identity matrix as nine words, row by row."""
+    return fpmodel.encode(fmt, np.eye(3).ravel())
+
+
+def increments(fmt, rate_fixed, dt_fixed, corrected, dt):
+    """``theta = float(omega) * float(dt)`` per axis: words of shape ``(..., 3)`` from corrected
+    rates ``(..., 3)`` of format ``rate_fixed`` and dt ``(...)`` of format ``dt_fixed``."""
+    omega = fpmodel.from_fixed(fmt, rate_fixed, corrected)
+    dtf = fpmodel.from_fixed(fmt, dt_fixed, dt)
+    return fpmodel.mul(fmt, omega, np.asarray(dtf)[..., None])
+
+
+def _neg(fmt, words):
+    return np.asarray(words, np.uint64) ^ np.uint64(1 << (fmt.width - 1))
+
+
+def dcm_step(fmt, c, theta):
+    """One update of eq. 8, ``C (I + Theta x)``, in the paper's direct form (module docstring):
+    ``c`` words ``(..., 9)`` row by row, ``theta`` words ``(..., 3)``."""
+    c = np.asarray(c, np.uint64)
+    tx, ty, tz = (np.asarray(theta, np.uint64)[..., k] for k in range(3))
+    one = np.broadcast_to(fpmodel.encode(fmt, 1.0), tx.shape)
+    # I + Theta x (eq. 7, with Theta = omega dt): columns j of [[1, -tz, ty], [tz, 1, -tx],
+    # [-ty, tx, 1]], element (i, j) at [..., i, j].
+    m = np.stack([np.stack([one, _neg(fmt, tz), ty], -1),
+                  np.stack([tz, one, _neg(fmt, tx)], -1),
+                  np.stack([_neg(fmt, ty), tx, one], -1)], -2)
+    rows = c.reshape(c.shape[:-1] + (3, 3))
+    # t[..., r, j, i] = C[r, i] * M[i, j]
+    t = fpmodel.mul(fmt, rows[..., :, None, :], np.swapaxes(m, -1, -2)[..., None, :, :])
+    s = fpmodel.add(fmt, fpmodel.add(fmt, t[..., 0], t[..., 1]), t[..., 2])
+    return s.reshape(c.shape)
+
+
+def propagate(fmt, theta, c0=None):
+    """The matrices after each update: words ``(n, ..., 9)`` from increments ``(n, ..., 3)``,
+    starting from ``c0`` (default the identity: a level start)."""
+    theta = np.asarray(theta, np.uint64)
+    c = identity(fmt) if c0 is None else np.asarray(c0, np.uint64)
+    c = np.broadcast_to(c, theta.shape[1:-1] + (9,))
+    out = np.empty(theta.shape[:-1] + (9,), np.uint64)
+    for k in range(len(theta)):
+        c = dcm_step(fmt, c, theta[k])
+        out[k] = c
+    return out
+
+
+#: The elements eq. 9 reads with small angles: roll C32, pitch -C31, yaw C21 (row-major).
+EULER_INDEX = {"roll": 7, "pitch": 6, "yaw": 3}
+
+
+def euler(fmt, angle, c):
+    """Roll, pitch and yaw (small-angle eq. 9) as signed fixed point ``angle``, shape
+    ``(..., 3)``, from matrices ``(..., 9)``."""
+    c = np.asarray(c, np.uint64)
+    words = np.stack([c[..., EULER_INDEX["roll"]], _neg(fmt, c[..., EULER_INDEX["pitch"]]),
+                      c[..., EULER_INDEX["yaw"]]], -1)
+    return fpmodel.to_fixed(fmt, angle, words)
+
+
+def reference_propagate(theta, c0=None):
+    """The same first-order algorithm in float64: matrices ``(n, 3, 3)`` from increments
+    ``(n, 3)`` in radians."""
+    theta = np.asarray(theta, np.float64)
+    c = np.eye(3) if c0 is None else np.array(c0, np.float64)
+    out = np.empty((len(theta), 3, 3))
+    for k, (x, y, z) in enumerate(theta):
+        c = c @ np.array([[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]])
+        out[k] = c
+    return out
+
+
+def dcm_from_euler(roll, pitch, yaw):
+    """Eq. 5: the direction cosine matrices ``(..., 3, 3)`` of yaw-pitch-roll Euler angles."""
+    cf, sf = np.cos(roll), np.sin(roll)
+    ct, st = np.cos(pitch), np.sin(pitch)
+    cp, sp = np.cos(yaw), np.sin(yaw)
+    return np.stack([
+        np.stack([ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp], -1),
+        np.stack([ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp], -1),
+        np.stack([-st, sf * ct, cf * ct], -1)], -2)
+
+
+class Motion:
+    """A smooth analytic rotation given by its Euler angles: each a function of time returning
+    ``(angle, rate of change)`` in radians and rad/s. Its body rates (the gyro's truth) follow
+    exactly from the Euler kinematics, and its attitude from eq. 5, so a propagated matrix can
+    be compared with the true attitude at every sample, without numerical integration."""
+
+    def __init__(self, roll, pitch, yaw):
+        self._angles = (roll, pitch, yaw)
+
+    def angles(self, t):
+        """Euler angles ``(..., 3)`` at times ``t``."""
+        return np.stack([f(np.asarray(t, np.float64))[0] for f in self._angles], -1)
+
+    def body_rates(self, t):
+        """Body angular rates p, q, r ``(..., 3)`` in rad/s at times ``t``:
+        p = dphi - dpsi sin(theta), q = dtheta cos(phi) + dpsi sin(phi) cos(theta),
+        r = -dtheta sin(phi) + dpsi cos(phi) cos(theta)."""
+        t = np.asarray(t, np.float64)
+        (phi, dphi), (th, dth), (_, dpsi) = (f(t) for f in self._angles)
+        return np.stack([dphi - dpsi * np.sin(th),
+                         dth * np.cos(phi) + dpsi * np.sin(phi) * np.cos(th),
+                         -dth * np.sin(phi) + dpsi * np.cos(phi) * np.cos(th)], -1)
+
+    def attitude(self, t):
+        """The true direction cosine matrices ``(..., 3, 3)`` at times ``t``."""
+        a = self.angles(t)
+        return dcm_from_euler(a[..., 0], a[..., 1], a[..., 2])
+
+
+def _doublet(start, length, amplitude):
+    """A smooth doublet of the angle: out to +amplitude, through to -amplitude and back to zero
+    over ``length`` seconds from ``start``, with zero rate at both ends."""
+    def f(t):
+        s = np.clip((t - start) / length, 0.0, 1.0)
+        on = (t > start) & (t < start + length)
+        w = 2 * np.pi * s
+        # g(s) = sin(w) (1 - cos(w)) / 2, scaled so its peak is 1 (at 2 pi / 3: 3 sqrt(3) / 8).
+        k = amplitude * 8 / (3 * np.sqrt(3))
+        g = k * np.sin(w) * (1 - np.cos(w)) / 2
+        dg = k * 2 * np.pi / length * (np.cos(w) * (1 - np.cos(w)) + np.sin(w) ** 2) / 2
+        return np.where(on, g, 0.0), np.where(on, dg, 0.0)
+    return f
+
+
+def _oscillation(start, amplitude, frequency, ramp=2.0):
+    """``amplitude sin(2 pi f (t - start))`` after ``start``, faded in over ``ramp`` seconds."""
+    def f(t):
+        u = np.clip((t - start) / ramp, 0.0, 1.0)
+        env = u * u * (3 - 2 * u)                         # smoothstep
+        denv = np.where((t > start) & (t < start + ramp), 6 * u * (1 - u) / ramp, 0.0)
+        w = 2 * np.pi * frequency
+        x = np.sin(w * (t - start))
+        dx = w * np.cos(w * (t - start))
+        return amplitude * env * x, amplitude * (denv * x + env * dx)
+    return f
+
+
+def _sum(*fs):
+    def f(t):
+        parts = [g(t) for g in fs]
+        return sum(p[0] for p in parts), sum(p[1] for p in parts)
+    return f
+
+
+def fig7_motion():
+    """A motion like the data set of the paper's Fig. 7 ("a series of doublets followed by a
+    three-axis oscillation"): 20 degree doublets in roll, pitch and yaw, 4 s each from 2 s,
+    then from 20 s an oscillation of all three axes (10, 8 and 30 degrees at 0.5, 0.37 and
+    0.23 Hz)."""
+    d = np.radians
+    return Motion(
+        _sum(_doublet(2.0, 4.0, d(20.0)), _oscillation(20.0, d(10.0), 0.5)),
+        _sum(_doublet(8.0, 4.0, d(20.0)), _oscillation(20.0, d(8.0), 0.37)),
+        _sum(_doublet(14.0, 4.0, d(20.0)), _oscillation(20.0, d(30.0), 0.23)))

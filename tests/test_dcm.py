@@ -1,0 +1,94 @@
+"""The DCM engine in pysim against the bit-accurate model of :mod:`sim.attitude`, update for
+update, on the Fig. 7-like motion with a bias, quantised like the GX1."""
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from components import rejection
+from hdl.dcm_seq import DCMEngine
+from hdl.formats import FloatFormat, FixedFormat
+from sim import attitude, fpmodel
+
+
+RATE_WIDTH, RATE_FRAC = 21, 16          # the sensor interface's rates: counts x 17, 2**-16
+DT_WIDTH, TIME_SCALE = 18, 10           # its dt: ticks x 3, 2**-10 (Table 2, 10 bits)
+GAIN = 8500 / 32_768_000                # GX1 protocol: rad/s per count
+
+
+def sensor_samples(start, n, b, bias=(0.012, -0.021, 0.004), seed=0):
+    """Sensor-interface rates and dt: ``2**b`` samples at rest (bias only), then ``n`` samples
+    of the motion from ``start`` seconds, with bias and a little noise, in counts x 17."""
+    rng = np.random.default_rng(seed)
+    f = float(attitude.DEFAULT_SAMPLE_RATE)
+    t = start + np.arange(n) / f
+    motion = attitude.fig7_motion().body_rates(t)
+    true = np.concatenate([np.zeros((1 << b, 3)), motion]) + np.asarray(bias)
+    noisy = true + rng.normal(0, 0.002, true.shape)
+    counts = np.clip(np.round(noisy / GAIN), -32768, 32767).astype(np.int64)
+    return counts * 17, np.full(len(counts), 3, np.int64)     # one 3 ms tick: 3 x 2**-10 s
+
+
+def model_run(fmt, b, rates, dt, angle):
+    _, corrected = attitude.correct(rates, b)
+    dt = dt[1 << b:]
+    rf = attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b)
+    df = attitude.dt_format(DT_WIDTH, TIME_SCALE)
+    theta = attitude.increments(fmt, rf, df, corrected, dt)
+    c = attitude.propagate(fmt, theta)
+    return corrected, dt, c, attitude.euler(fmt, angle, c)
+
+
+def run_engine(dut, corrected, dt):
+    """Feed the updates; return per update the matrix, the angles and the cycles it took."""
+    out = []
+
+    async def testbench(ctx):
+        ctx.set(dut.o.ready, 1)
+        for rates, d in zip(corrected, dt):
+            ctx.set(dut.i.valid, 1)
+            ctx.set(dut.i.payload.rates, [int(r) for r in rates])
+            ctx.set(dut.i.payload.dt, int(d))
+            await ctx.tick().until(dut.i.ready)
+            ctx.set(dut.i.valid, 0)
+            cycles = 1
+            while not ctx.get(dut.o.valid):
+                await ctx.tick()
+                cycles += 1
+            angles = [ctx.get(dut.o.payload.roll), ctx.get(dut.o.payload.pitch),
+                      ctx.get(dut.o.payload.yaw)]
+            await ctx.tick()
+            out.append(([ctx.get(dut.matrix[k]) for k in range(9)], angles, cycles,
+                        ctx.get(dut.overflow)))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    sim.add_testbench(testbench)
+    sim.run()
+    return out
+
+
+@pytest.mark.parametrize("fmt", [FloatFormat(6, 18), FloatFormat(6, 12, "truncate")],
+                         ids=str)
+def test_paper_engine_matches_the_model(fmt):
+    b, n, angle = 9, 1000, FixedFormat(2, 14)
+    rates, dt = sensor_samples(22.0, n, b)
+    corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle)
+    dut = DCMEngine(fmt, "paper", angle=angle,
+                    rate_fixed=attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b),
+                    dt_fixed=attitude.dt_format(DT_WIDTH, TIME_SCALE))
+    out = run_engine(dut, corrected, dt)
+    assert len(out) == n
+    for k, (matrix, got_angles, _, overflow) in enumerate(out):
+        assert matrix == [int(w) for w in c[k]], f"matrix differs after update {k}"
+        assert got_angles == [int(a) for a in angles[k]], f"angles differ after update {k}"
+        assert not overflow
+    cycles = {o[2] for o in out}
+    assert max(cycles) <= 100                   # the issue's bound for this architecture
+    print(f"\n[paper DCM, {fmt.describe()}] cycles per update: {sorted(cycles)}")
+
+
+def test_engine_parameters():
+    rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
+    assert rejection(lambda: DCMEngine(architecture="fast", rate_fixed=rf, dt_fixed=df)) == (
+        ValueError, "architecture must be one of 'paper', not 'fast'")
