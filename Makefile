@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed-stamp
 BUILD   ?= build
 JOBS    ?= 2
 
-.PHONY: all demo test verilog report bench tables clean distclean venv
+.PHONY: all demo test verilog report bench tables study clean distclean venv
 
 all: demo
 
@@ -33,6 +33,10 @@ verilog: $(STAMP)
 ## report: Yosys synth_xilinx -family xc3s resource report under build/report/
 report: $(STAMP)
 	$(BIN)/gyrostab report --out $(BUILD)/report
+
+## study: the paper's Fig. 7, roll error against mantissa length (plot and table in build/study/)
+study: $(STAMP)
+	$(BIN)/gyrostab study mantissa --out $(BUILD)/study
 
 ## tables: the paper's tables reproduced so far (Table 2: rounding of the GX1 time scale factor)
 tables: $(STAMP)

@@ -14,6 +14,9 @@ from hdl.fpmath import FloatFormat, FloatAdd, FloatMul, FixedFormat, FixedToFloa
 from hdl.fixedref import FixedAdd, FixedMul
 from hdl.uart import UARTReceiver, UARTTransmitter, baud_divisor
 from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, GX1Protocol, GX1Link
+from hdl.bias import BiasSummer
+from hdl.dcm_seq import DCMEngine
+from sim.attitude import bias_bits, corrected_format, dt_format
 
 
 __all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name", "Group", "GROUPS"]
@@ -25,7 +28,7 @@ class PaperRow:
     operation: str
     slices: int
     mult18: int
-    latency_ns: float
+    latency_ns: Optional[float]
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,13 @@ _ANGLE_FIXED = FixedFormat(2, 14)
 _CLK_FREQ, _BAUD = 50e6, 115200
 _DIVISOR = baud_divisor(_CLK_FREQ, _BAUD)
 _TIMEOUT_S = 0.05                       # GX1Link's default: about 16 packet periods at 333 Hz
+
+
+# Bias Compensation, eq. 10: 50 s at 333 Hz gives b_i = 15. The sensor interface's rates are
+# 21 bits with 16 fraction bits, its dt 18 bits with 10 (Table 2).
+_BIAS_BITS = bias_bits(50)
+_CORRECTED = corrected_format(21, 16, _BIAS_BITS)
+_DT = dt_format(18, 10)
 
 
 def _fmt_params(fmt):
@@ -101,6 +111,19 @@ BLOCKS = [
           lambda: GX1Link(_CLK_FREQ, _BAUD),
           {"clk_freq": _CLK_FREQ, "baud": _BAUD, "command": "0x03", "timeout": _TIMEOUT_S,
            "depth": 64, "counter_bits": 16, "time_scale_bits": 10}),
+    Block("bias_summer", "Bias summer (eq. 10, 2**15 samples)",
+          lambda: BiasSummer(_BIAS_BITS, rate_width=21, dt_width=18),
+          {"b": _BIAS_BITS, "rate_width": 21, "dt_width": 18}),
+    Block("dcm_paper", "DCM engine, paper architecture (3 mult, 1 adder)",
+          lambda: DCMEngine(_PAPER_FMT, "paper", rate_fixed=_CORRECTED, dt_fixed=_DT,
+                            angle=_ANGLE_FIXED),
+          {**_fmt_params(_PAPER_FMT), "architecture": "paper",
+           "rate_fixed": _CORRECTED.describe(), "dt_fixed": _DT.describe(),
+           "angle": _ANGLE_FIXED.describe()},
+          # Calculating Attitude: "the matrix multiplication occupies 1191 slices and 3
+          # multipliers"; no latency is given.
+          paper=PaperRow("Matrix multiplication", 1191, 3, None),
+          target_slices=700, target_mult18=3),
     Block("fixed_add_25", "Fixed add, 25 bit (reference)",
           lambda: FixedAdd(25), {"width": 25},
           paper=PaperRow("Addition, fixed", 27, 0, 7.0)),         # Table 3

@@ -42,6 +42,28 @@ def _table2(args):
         print(f"{bits:13d}  {value_ms:10.2f}  {error_pct:9.2f}")
 
 
+def _bit_range(text):
+    """``A:B`` or ``A:B:S`` (inclusive of B) as a range; argparse reports a ValueError."""
+    parts = [int(p) for p in text.split(":")]
+    if len(parts) not in (2, 3):
+        raise ValueError(text)
+    start, stop, step = parts[0], parts[1], parts[2] if len(parts) == 3 else 1
+    return range(start, stop + 1, step)
+
+
+def _study(args):
+    from sim.studies import mantissa_study, write_mantissa_study
+    try:
+        result = mantissa_study(args.bits, exp_bits=args.exp_bits, duration=args.duration)
+    except ValueError as error:
+        raise SystemExit(f"gyrostab study mantissa: {error}") from None
+    paths, rows = write_mantissa_study(result, args.out)
+    print("mantissa bits  max |roll error| (deg)  rms (deg)  max |total| (deg)")
+    for m, mx, rms, tot in rows:
+        print(f"{m:13d}  {mx:22.2e}  {rms:9.2e}  {tot:17.4f}")
+    print("written: " + " ".join(paths))
+
+
 def _bench(args):
     from .bench import main
     main(args)
@@ -93,6 +115,24 @@ def build_parser():
     p.add_argument("--max-bits", metavar="N", type=int, default=16,
                    help="longest word length (default: %(default)s)")
     p.set_defaults(func=_table2)
+
+    p = sub.add_parser("study", formatter_class=formatter,
+                       help="run one of the paper's design studies",
+                       description="The paper's design studies, with a table and a plot.")
+    studies = p.add_subparsers(dest="study", required=True, metavar="STUDY")
+    q = studies.add_parser("mantissa", formatter_class=formatter,
+                           help="roll error against mantissa length (the paper's Fig. 7)",
+                           description="Propagate the Fig. 7-like motion with the core's "
+                                       "bit-accurate model for each mantissa length.")
+    q.add_argument("--bits", metavar="A:B[:S]", type=_bit_range, default="10:24:2",
+                   help="mantissa lengths, inclusive (default: %(default)s)")
+    q.add_argument("--exp-bits", metavar="N", type=int, default=6,
+                   help="exponent bits (default: %(default)s, the paper's)")
+    q.add_argument("--duration", metavar="SECONDS", type=float, default=60.0,
+                   help="length of the motion (default: %(default)s)")
+    q.add_argument("--out", metavar="DIR", default="build/study",
+                   help="output directory (default: %(default)s)")
+    q.set_defaults(func=_study)
 
     p = sub.add_parser("bench", formatter_class=formatter,
                        help="measure model and simulator throughput",

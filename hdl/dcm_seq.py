@@ -112,6 +112,12 @@ class DCMEngine(wiring.Component):
     def architecture(self):
         return self._architecture
 
+    #: Cycles from taking a data set on ``i`` to its angles on ``o`` (the schedule's: 1 to take
+    #: it, 5 to convert, 2 for the increments, 8 per element for nine elements, 4 for the
+    #: angles, 1 to show them; tests/test_dcm.py measures it). One update at a time.
+    latency = 1 + 5 + 2 + 9 * 8 + 4 + 1
+    pipelined = False
+
     def elaborate(self, platform):
         m = Module()
         fmt = self._fmt

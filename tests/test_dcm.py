@@ -84,7 +84,7 @@ def test_paper_engine_matches_the_model(fmt):
         assert got_angles == [int(a) for a in angles[k]], f"angles differ after update {k}"
         assert not overflow
     cycles = {o[2] for o in out}
-    assert max(cycles) <= 100                   # the bound for this architecture
+    assert cycles == {dut.latency} and dut.latency <= 100    # the bound for "paper"
     print(f"\n[paper DCM, {fmt.describe()}] cycles per update: {sorted(cycles)}")
 
 

@@ -97,7 +97,7 @@ def test_block_by_name():
         block_by_name("nope")
 
 
-@pytest.mark.parametrize("argv", [[], ["verilog"], ["report"], ["bench"]])
+@pytest.mark.parametrize("argv", [[], ["verilog"], ["report"], ["bench"], ["study", "mantissa"]])
 def test_cli_help(argv, capsys):
     with pytest.raises(SystemExit) as info:
         cli.main(argv + ["--help"])
