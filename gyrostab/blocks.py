@@ -124,6 +124,14 @@ BLOCKS = [
           # multipliers"; no latency is given.
           paper=PaperRow("Matrix multiplication", 1191, 3, None),
           target_slices=700, target_mult18=3),
+    Block("dcm_minimal", "DCM engine, minimal architecture (1 mult, iterative adder)",
+          lambda: DCMEngine(_PAPER_FMT, "minimal", rate_fixed=_CORRECTED, dt_fixed=_DT,
+                            angle=_ANGLE_FIXED),
+          {**_fmt_params(_PAPER_FMT), "architecture": "minimal",
+           "rate_fixed": _CORRECTED.describe(), "dt_fixed": _DT.describe(),
+           "angle": _ANGLE_FIXED.describe()},
+          paper=PaperRow("Matrix multiplication", 1191, 3, None),
+          target_slices=300, target_mult18=1),
     Block("fixed_add_25", "Fixed add, 25 bit (reference)",
           lambda: FixedAdd(25), {"width": 25},
           paper=PaperRow("Addition, fixed", 27, 0, 7.0)),         # Table 3

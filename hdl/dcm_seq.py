@@ -19,11 +19,22 @@ sequentially using the same hardware". The three products of a dot product run a
 three float multipliers (which also form the increments), the two additions one after the other
 on one pipelined float adder. The matrix sits in registers; the engine always works on the
 first row and, when a row is done, rotates the rows up and puts the new row last, so that no
-operand needs a row multiplexer. About 85 cycles per update.
+operand needs a row multiplexer. 85 cycles per update.
+
+``architecture="minimal"`` trades time for area: one float multiplier, the iterative
+(bit-serial) float adder, and the matrix, the increments and three temporaries in a 16-word
+register file in distributed RAM, run by a 52-instruction program (:func:`minimal_program`).
+It uses the structure of ``I + Theta x``: the ones need no product (``x * 1 = x`` exactly) and
+the negated angles become subtractions (``x * -y = -(x * y)`` exactly, and ``+`` commutes),
+so an update takes 18 products and 18 sums instead of 27 and 18, with the same roundings as
+the direct form, bit for bit. Each new row is formed in temporaries and written back, the
+last element in place. Its cycles per update depend on the data (the adder's alignment and
+normalisation are bit-serial): about 1100-1300.
 """
 
 from amaranth.hdl import Module, Signal, Const, Mux, signed
-from amaranth.lib import data, stream, wiring
+from amaranth.lib import data, enum, stream, wiring
+from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .bias import sample_layout
@@ -34,13 +45,58 @@ from .fpmath import FloatAdd, FloatMul, FixedToFloat, FloatToFixed
 __all__ = ["ARCHITECTURES", "euler_layout", "DCMEngine"]
 
 
-ARCHITECTURES = ("paper",)
+ARCHITECTURES = ("paper", "minimal")
 
 
 def euler_layout(angle):
     """Roll, pitch and yaw in fixed point ``angle``, and whether any saturated."""
     return data.StructLayout({"roll": signed(angle.width), "pitch": signed(angle.width),
                               "yaw": signed(angle.width), "saturated": 1})
+
+
+class Op(enum.Enum, shape=3):
+    """Operations of the minimal architecture's program."""
+    CVT_DT = 0      # dst <- float(dt)
+    CVT_RATE = 1    # dst <- float(rate[k])
+    MUL = 2         # dst <- a * b
+    ADD = 3         # dst <- a + b
+    SUB = 4         # dst <- a - b
+    MOV = 5         # dst <- a
+    ANGLE = 6       # angle[k] <- fixed(+-a)
+
+
+INSTRUCTION = data.StructLayout({"op": Op, "a": 4, "b": 4, "dst": 4, "k": 2, "neg": 1,
+                                 "last": 1})
+
+# The register file of the minimal architecture: the matrix row by row, the increments, dt as
+# a float, and temporaries (T2 first holds each rate as a float).
+_THETA = (9, 10, 11)
+_DTF, _T0, _T1, _T2 = 12, 13, 14, 15
+
+
+def minimal_program():
+    """The minimal architecture's program: ``(op, a, b, dst, k, neg)`` per instruction."""
+    tx, ty, tz = _THETA
+    program = [(Op.CVT_DT, 0, 0, _DTF, 0, 0)]
+    for k in range(3):
+        program += [(Op.CVT_RATE, 0, 0, _T2, k, 0), (Op.MUL, _T2, _DTF, _THETA[k], 0, 0)]
+    for r in range(3):
+        c1, c2, c3 = 3 * r, 3 * r + 1, 3 * r + 2
+        program += [
+            # n1 = (c1 + c2 tz) - c3 ty
+            (Op.MUL, c2, tz, _T0, 0, 0), (Op.ADD, c1, _T0, _T0, 0, 0),
+            (Op.MUL, c3, ty, _T1, 0, 0), (Op.SUB, _T0, _T1, _T0, 0, 0),
+            # n2 = (c2 - c1 tz) + c3 tx
+            (Op.MUL, c1, tz, _T1, 0, 0), (Op.SUB, c2, _T1, _T1, 0, 0),
+            (Op.MUL, c3, tx, _T2, 0, 0), (Op.ADD, _T1, _T2, _T1, 0, 0),
+            # n3 = (c1 ty - c2 tx) + c3, in place (c1 is free once c1 ty is formed)
+            (Op.MUL, c1, ty, _T2, 0, 0), (Op.MUL, c2, tx, c1, 0, 0),
+            (Op.SUB, _T2, c1, _T2, 0, 0), (Op.ADD, _T2, c3, c3, 0, 0),
+            (Op.MOV, _T0, 0, c1, 0, 0), (Op.MOV, _T1, 0, c2, 0, 0),
+        ]
+    # Roll C32, pitch -C31, yaw C21.
+    program += [(Op.ANGLE, 7, 0, 0, 0, 0), (Op.ANGLE, 6, 0, 0, 1, 1), (Op.ANGLE, 3, 0, 0, 2, 0)]
+    return program
 
 
 def _float_const(fmt, value):
@@ -80,7 +136,8 @@ class DCMEngine(wiring.Component):
     o : ``Out(stream.Signature(euler_layout(angle)))``
         The angles after each update.
     matrix : ``Out(ArrayLayout(fmt.width, 9))``
-        The matrix, row by row (initially the identity: a level start), updated with ``o``.
+        ``"paper"`` only: the matrix, row by row (initially the identity: a level start),
+        updated with ``o``. The minimal architecture keeps it in :attr:`register_file`.
     overflow : ``Out(1)``
         Sticky: some float operation saturated.
     """
@@ -97,12 +154,17 @@ class DCMEngine(wiring.Component):
         self._architecture = architecture
         self._rate_fixed, self._dt_fixed, self._angle = rate_fixed, dt_fixed, angle
         identity = [_float_const(fmt, 1 if r == c else 0) for r in range(3) for c in range(3)]
-        super().__init__({
+        members = {
             "i": In(stream.Signature(sample_layout(rate_fixed.width, dt_fixed.width - 1))),
             "o": Out(stream.Signature(euler_layout(angle))),
-            "matrix": Out(data.ArrayLayout(fmt.width, 9), init=identity),
             "overflow": Out(1),
-        })
+        }
+        if architecture == "paper":
+            members["matrix"] = Out(data.ArrayLayout(fmt.width, 9), init=identity)
+        else:
+            self._rf = Memory(shape=fmt.width, depth=16, init=identity)
+            self._add = FloatAdd(fmt, "iterative")      # here for its latency bound
+        super().__init__(members)
 
     @property
     def fmt(self):
@@ -112,13 +174,31 @@ class DCMEngine(wiring.Component):
     def architecture(self):
         return self._architecture
 
-    #: Cycles from taking a data set on ``i`` to its angles on ``o`` (the schedule's: 1 to take
-    #: it, 5 to convert, 2 for the increments, 8 per element for nine elements, 4 for the
-    #: angles, 1 to show them; tests/test_dcm.py measures it). One update at a time.
-    latency = 1 + 5 + 2 + 9 * 8 + 4 + 1
+    @property
+    def register_file(self):
+        """``"minimal"`` only: the register file (words 0-8 the matrix, row by row), for
+        simulation."""
+        return self._rf.data
+
+    @property
+    def latency(self):
+        """Cycles from taking a data set on ``i`` to its angles on ``o``. ``"paper"``: exactly
+        this (1 to take it, 5 to convert, 2 for the increments, 8 per element for nine
+        elements, 4 for the angles, 1 to show them). ``"minimal"``: a bound, with every sum
+        at the iterative adder's bound. tests/test_dcm.py measures both."""
+        if self._architecture == "paper":
+            return 1 + 5 + 2 + 9 * 8 + 4 + 1
+        add_bound = self._add.latency
+        ops = minimal_program()
+        sums = sum(op in (Op.ADD, Op.SUB) for op, *_ in ops)
+        # Every other instruction: its issue cycle and its one-cycle unit; a sum: issue + adder.
+        return 1 + sums * (1 + add_bound) + (len(ops) - sums) * 2 + 1
+
     pipelined = False
 
     def elaborate(self, platform):
+        if self._architecture == "minimal":
+            return self._elaborate_minimal()
         m = Module()
         fmt = self._fmt
         sign_bit = 1 << (fmt.width - 1)
@@ -291,6 +371,107 @@ class DCMEngine(wiring.Component):
                 with m.If(taken == 3):
                     m.next = "OUTPUT"
 
+            with m.State("OUTPUT"):
+                m.d.comb += [
+                    self.o.valid.eq(1),
+                    self.o.payload.roll.eq(angles[0]),
+                    self.o.payload.pitch.eq(angles[1]),
+                    self.o.payload.yaw.eq(angles[2]),
+                    self.o.payload.saturated.eq(saturated),
+                ]
+                with m.If(self.o.ready):
+                    m.d.sync += saturated.eq(0)
+                    m.next = "IDLE"
+        return m
+
+    def _elaborate_minimal(self):
+        m = Module()
+        fmt = self._fmt
+        sign_bit = 1 << (fmt.width - 1)
+        program = minimal_program()
+        words = [{"op": op, "a": a, "b": b, "dst": dst, "k": k, "neg": neg,
+                  "last": n == len(program) - 1}
+                 for n, (op, a, b, dst, k, neg) in enumerate(program)]
+        m.submodules.program = rom = Memory(shape=INSTRUCTION, depth=len(words), init=words)
+        m.submodules.rf = rf = self._rf
+        fetch = rom.read_port(domain="comb")
+        read_a = rf.read_port(domain="comb")
+        read_b = rf.read_port(domain="comb")
+        write = rf.write_port()
+
+        m.submodules.cvt_rate = cvt_rate = FixedToFloat(self._rate_fixed, fmt)
+        m.submodules.cvt_dt = cvt_dt = FixedToFloat(self._dt_fixed, fmt)
+        m.submodules.mul = mul = FloatMul(fmt)
+        m.submodules.add = add = self._add
+        m.submodules.to_fixed = to_fixed = FloatToFixed(fmt, self._angle)
+
+        pc = Signal(range(len(words)))
+        ins = fetch.data
+        rates = [Signal(signed(self._rate_fixed.width), name=f"rate{k}") for k in range(3)]
+        dt = Signal(self._dt_fixed.width - 1)
+        angles = [Signal(signed(self._angle.width), name=n) for n in ("roll", "pitch", "yaw")]
+        saturated = Signal()
+        a = Signal(fmt.width)
+        m.d.comb += [
+            fetch.addr.eq(pc), read_a.addr.eq(ins.a), read_b.addr.eq(ins.b),
+            a.eq(read_a.data ^ Mux(ins.neg, sign_bit, 0)),
+            write.addr.eq(ins.dst),
+            cvt_rate.i.payload.eq(Mux(ins.k == 0, rates[0], Mux(ins.k == 1, rates[1], rates[2]))),
+            cvt_dt.i.payload.eq(dt),
+            mul.i.payload.a.eq(a), mul.i.payload.b.eq(read_b.data),
+            add.i.payload.a.eq(a), add.i.payload.b.eq(read_b.data),
+            add.i.payload.sub.eq(ins.op == Op.SUB),
+            to_fixed.i.payload.eq(a),
+        ]
+        # Each operation's unit, by the instruction's op.
+        units = [(cvt_dt, (Op.CVT_DT,)), (cvt_rate, (Op.CVT_RATE,)), (mul, (Op.MUL,)),
+                 (add, (Op.ADD, Op.SUB)), (to_fixed, (Op.ANGLE,))]
+
+        def uses(ops):
+            hit = ins.op == ops[0]
+            for op in ops[1:]:
+                hit = hit | (ins.op == op)
+            return hit
+
+        def advance():
+            m.d.sync += pc.eq(pc + 1)
+            with m.If(ins.last):
+                m.next = "OUTPUT"
+            with m.Else():
+                m.next = "ISSUE"
+
+        with m.FSM():
+            with m.State("IDLE"):
+                m.d.comb += self.i.ready.eq(1)
+                with m.If(self.i.valid):
+                    m.d.sync += [r.eq(self.i.payload.rates[k]) for k, r in enumerate(rates)]
+                    m.d.sync += [dt.eq(self.i.payload.dt), pc.eq(0)]
+                    m.next = "ISSUE"
+            with m.State("ISSUE"):
+                with m.If(ins.op == Op.MOV):
+                    m.d.comb += [write.data.eq(a), write.en.eq(1)]
+                    advance()
+                with m.Else():
+                    for unit, ops in units:
+                        m.d.comb += unit.i.valid.eq(uses(ops))
+                        with m.If(uses(ops) & unit.i.ready):
+                            m.next = "WAIT"
+            with m.State("WAIT"):
+                for unit, ops in units:
+                    m.d.comb += unit.o.ready.eq(uses(ops))
+                for unit, ops in units[:4]:
+                    with m.If(uses(ops) & unit.o.valid):
+                        m.d.comb += [write.data.eq(unit.o.payload.value), write.en.eq(1)]
+                        with m.If(unit.o.payload.overflow):
+                            m.d.sync += self.overflow.eq(1)
+                        advance()
+                with m.If((ins.op == Op.ANGLE) & to_fixed.o.valid):
+                    for k in range(3):
+                        with m.If(ins.k == k):
+                            m.d.sync += angles[k].eq(to_fixed.o.payload.value)
+                    with m.If(to_fixed.o.payload.saturated):
+                        m.d.sync += saturated.eq(1)
+                    advance()
             with m.State("OUTPUT"):
                 m.d.comb += [
                     self.o.valid.eq(1),

@@ -58,7 +58,8 @@ def run_engine(dut, corrected, dt):
             angles = [ctx.get(dut.o.payload.roll), ctx.get(dut.o.payload.pitch),
                       ctx.get(dut.o.payload.yaw)]
             await ctx.tick()
-            out.append(([ctx.get(dut.matrix[k]) for k in range(9)], angles, cycles,
+            matrix = (dut.matrix if dut.architecture == "paper" else dut.register_file)
+            out.append(([ctx.get(matrix[k]) for k in range(9)], angles, cycles,
                         ctx.get(dut.overflow)))
 
     sim = Simulator(dut)
@@ -68,13 +69,17 @@ def run_engine(dut, corrected, dt):
     return out
 
 
-@pytest.mark.parametrize("fmt", [FloatFormat(6, 18), FloatFormat(6, 12, "truncate")],
-                         ids=str)
-def test_paper_engine_matches_the_model(fmt):
-    b, n, angle = 9, 1000, FixedFormat(2, 14)
+@pytest.mark.parametrize("architecture, fmt, n", [
+    ("paper", FloatFormat(6, 18), 1000),
+    ("paper", FloatFormat(6, 12, "truncate"), 1000),
+    ("minimal", FloatFormat(6, 18), 1000),
+    ("minimal", FloatFormat(5, 10, "truncate"), 150),
+], ids=lambda v: str(v))
+def test_engine_matches_the_model(architecture, fmt, n):
+    b, angle = 9, FixedFormat(2, 14)
     rates, dt = sensor_samples(22.0, n, b)
     corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle)
-    dut = DCMEngine(fmt, "paper", angle=angle,
+    dut = DCMEngine(fmt, architecture, angle=angle,
                     rate_fixed=attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b),
                     dt_fixed=attitude.dt_format(DT_WIDTH, TIME_SCALE))
     out = run_engine(dut, corrected, dt)
@@ -83,12 +88,16 @@ def test_paper_engine_matches_the_model(fmt):
         assert matrix == [int(w) for w in c[k]], f"matrix differs after update {k}"
         assert got_angles == [int(a) for a in angles[k]], f"angles differ after update {k}"
         assert not overflow
-    cycles = {o[2] for o in out}
-    assert cycles == {dut.latency} and dut.latency <= 100    # the bound for "paper"
-    print(f"\n[paper DCM, {fmt.describe()}] cycles per update: {sorted(cycles)}")
+    cycles = [o[2] for o in out]
+    if architecture == "paper":
+        assert set(cycles) == {dut.latency} and dut.latency <= 100   # the bound
+    else:
+        assert max(cycles) <= dut.latency           # data-dependent, within the bound
+    print(f"\n[{architecture} DCM, {fmt.describe()}] cycles per update: min {min(cycles)}, "
+          f"mean {sum(cycles) / len(cycles):.0f}, max {max(cycles)} (bound {dut.latency})")
 
 
 def test_engine_parameters():
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
     assert rejection(lambda: DCMEngine(architecture="fast", rate_fixed=rf, dt_fixed=df)) == (
-        ValueError, "architecture must be one of 'paper', not 'fast'")
+        ValueError, "architecture must be one of 'paper', 'minimal', not 'fast'")
