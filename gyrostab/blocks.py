@@ -14,9 +14,8 @@ from hdl.fpmath import FloatFormat, FloatAdd, FloatMul, FixedFormat, FixedToFloa
 from hdl.fixedref import FixedAdd, FixedMul
 from hdl.uart import UARTReceiver, UARTTransmitter, baud_divisor
 from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, GX1Protocol, GX1Link
-from hdl.bias import BiasSummer
+from hdl.bias import BiasSummer, bias_bits, corrected_format, dt_format
 from hdl.dcm_seq import DCMEngine
-from sim.attitude import bias_bits, corrected_format, dt_format
 
 
 __all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name", "Group", "GROUPS"]

@@ -37,12 +37,13 @@ from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
-from .bias import sample_layout
+from .bias import BiasSummer, sample_layout, corrected_format, dt_format
 from .formats import FloatFormat, FixedFormat, check_float_format, check_fixed_format
 from .fpmath import FloatAdd, FloatMul, FixedToFloat, FloatToFixed
 
 
-__all__ = ["ARCHITECTURES", "euler_layout", "DCMEngine"]
+__all__ = ["ARCHITECTURES", "euler_layout", "Op", "INSTRUCTION", "minimal_program", "DCMEngine",
+           "AttitudeCore"]
 
 
 ARCHITECTURES = ("paper", "minimal")
@@ -483,4 +484,61 @@ class DCMEngine(wiring.Component):
                 with m.If(self.o.ready):
                     m.d.sync += saturated.eq(0)
                     m.next = "IDLE"
+        return m
+
+
+class AttitudeCore(wiring.Component):
+    """The attitude core from the generic sensor interface to Euler angles: the bias summer
+    (:class:`hdl.bias.BiasSummer`) in front of the DCM engine.
+
+    Parameters
+    ----------
+    fmt, architecture, angle :
+        As for :class:`DCMEngine`.
+    b : int
+        Bias bits (:func:`sim.attitude.bias_bits` of the initialisation period).
+    rate_width, rate_frac_bits, dt_width, time_scale_bits : int
+        The sensor interface's rates (signed) and dt (unsigned), and their fraction bits.
+
+    Members
+    -------
+    rates, dt, new : ``In``
+        The generic sensor interface.
+    o : ``Out(stream.Signature(euler_layout(angle)))``
+        Angles after every update (from the first sample after the initialisation).
+    init_done, remaining, dropped :
+        As for :class:`hdl.bias.BiasSummer`.
+    overflow : ``Out(1)``
+        As for :class:`DCMEngine`.
+    """
+    def __init__(self, fmt=FloatFormat(), architecture="paper", *, b, rate_width=21,
+                 rate_frac_bits=16, dt_width=18, time_scale_bits=10, angle=FixedFormat(2, 14)):
+        self._bias = BiasSummer(b, rate_width=rate_width, dt_width=dt_width)
+        self._engine = DCMEngine(fmt, architecture, angle=angle,
+                                 rate_fixed=corrected_format(rate_width, rate_frac_bits, b),
+                                 dt_fixed=dt_format(dt_width, time_scale_bits))
+        super().__init__({
+            "rates": In(data.ArrayLayout(signed(rate_width), 3)),
+            "dt": In(dt_width),
+            "new": In(1),
+            "o": Out(stream.Signature(euler_layout(angle))),
+            "init_done": Out(1),
+            "remaining": Out(self._bias.remaining.shape()),
+            "dropped": Out(self._bias.dropped.shape()),
+            "overflow": Out(1),
+        })
+
+    @property
+    def engine(self):
+        return self._engine
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.bias = bias = self._bias
+        m.submodules.engine = engine = self._engine
+        m.d.comb += [bias.rates.eq(self.rates), bias.dt.eq(self.dt), bias.new.eq(self.new),
+                     self.init_done.eq(bias.init_done), self.remaining.eq(bias.remaining),
+                     self.dropped.eq(bias.dropped), self.overflow.eq(engine.overflow)]
+        wiring.connect(m, bias.o, engine.i)
+        wiring.connect(m, engine.o, wiring.flipped(self.o))
         return m

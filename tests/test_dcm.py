@@ -6,7 +6,7 @@ import pytest
 from amaranth.sim import Simulator
 
 from components import rejection
-from hdl.dcm_seq import DCMEngine
+from hdl.dcm_seq import DCMEngine, AttitudeCore
 from hdl.formats import FloatFormat, FixedFormat
 from sim import attitude, fpmodel
 
@@ -101,3 +101,39 @@ def test_engine_parameters():
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
     assert rejection(lambda: DCMEngine(architecture="fast", rate_fixed=rf, dt_fixed=df)) == (
         ValueError, "architecture must be one of 'paper', 'minimal', not 'fast'")
+
+
+@pytest.mark.parametrize("architecture, n, spacing", [("paper", 300, 90), ("minimal", 60, 1700)])
+def test_core_from_the_sensor_interface(architecture, n, spacing):
+    """Bias summer and engine together, fed as the GX1 sensor interface feeds them (a strobe
+    every ``spacing`` cycles): the angles are the model's, from the first sample after the
+    initialisation on."""
+    b, fmt, angle = 4, FloatFormat(6, 18), FixedFormat(2, 14)
+    rates, dt = sensor_samples(3.0, n, b, seed=1)
+    _, _, _, want = model_run(fmt, b, rates, dt, angle)
+    dut = AttitudeCore(fmt, architecture, b=b, angle=angle)
+    got, status = [], []
+
+    async def testbench(ctx):
+        ctx.set(dut.o.ready, 1)
+        for r, d in zip(rates, dt):
+            status.append((ctx.get(dut.init_done), ctx.get(dut.remaining)))
+            ctx.set(dut.rates, [int(x) for x in r])
+            ctx.set(dut.dt, int(d))
+            ctx.set(dut.new, 1)
+            await ctx.tick()
+            ctx.set(dut.new, 0)
+            for _ in range(spacing):
+                _, _, valid, roll, pitch, yaw = await ctx.tick().sample(
+                    dut.o.valid, dut.o.payload.roll, dut.o.payload.pitch, dut.o.payload.yaw)
+                if valid:
+                    got.append([roll, pitch, yaw])
+        assert ctx.get(dut.dropped) == 0 and ctx.get(dut.overflow) == 0
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    sim.add_testbench(testbench)
+    sim.run()
+    assert got == want.tolist()
+    assert status[:1 << b] == [(0, (1 << b) - k) for k in range(1 << b)]
+    assert status[(1 << b) + 1:] == [(1, 0)] * (n - 1)
