@@ -32,18 +32,20 @@ last element in place. Its cycles per update depend on the data (the adder's ali
 normalisation are bit-serial): about 1100-1300.
 """
 
+from fractions import Fraction
+
 from amaranth.hdl import Module, Signal, Const, Mux, signed
 from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .bias import BiasSummer, sample_layout, corrected_format, dt_format
-from .formats import FloatFormat, FixedFormat, check_float_format, check_fixed_format
+from .formats import FloatFormat, FixedFormat, check_float_format, check_fixed_format, check_int
 from .fpmath import FloatAdd, FloatMul, FixedToFloat, FloatToFixed
 
 
-__all__ = ["ARCHITECTURES", "euler_layout", "Op", "INSTRUCTION", "minimal_program", "DCMEngine",
-           "AttitudeCore"]
+__all__ = ["ARCHITECTURES", "euler_layout", "Op", "CONSTANTS", "INSTRUCTION", "minimal_program",
+           "DCMEngine", "AttitudeCore"]
 
 
 ARCHITECTURES = ("paper", "minimal")
@@ -64,10 +66,15 @@ class Op(enum.Enum, shape=3):
     SUB = 4         # dst <- a - b
     MOV = 5         # dst <- a
     ANGLE = 6       # angle[k] <- fixed(+-a)
+    CONST = 7       # dst <- CONSTANTS[k]
 
 
+#: The constants of the renormalisation: CONST k loads ``CONSTANTS[k]``.
+CONSTANTS = (0.5, 3.0)
+
+# ``skip``: after this instruction, jump to the angles unless a renormalisation is due.
 INSTRUCTION = data.StructLayout({"op": Op, "a": 4, "b": 4, "dst": 4, "k": 2, "neg": 1,
-                                 "last": 1})
+                                 "skip": 1, "last": 1})
 
 # The register file of the minimal architecture: the matrix row by row, the increments, dt as
 # a float, and temporaries (T2 first holds each rate as a float).
@@ -75,8 +82,10 @@ _THETA = (9, 10, 11)
 _DTF, _T0, _T1, _T2 = 12, 13, 14, 15
 
 
-def minimal_program():
-    """The minimal architecture's program: ``(op, a, b, dst, k, neg)`` per instruction."""
+def minimal_program(renormalize=False):
+    """The minimal architecture's program: ``(op, a, b, dst, k, neg, skip)`` per instruction.
+    With ``renormalize``, the renormalisation of :func:`sim.attitude.renormalize` follows the
+    update (run when due), in its order of operations."""
     tx, ty, tz = _THETA
     program = [(Op.CVT_DT, 0, 0, _DTF, 0, 0)]
     for k in range(3):
@@ -95,22 +104,55 @@ def minimal_program():
             (Op.SUB, _T2, c1, _T2, 0, 0), (Op.ADD, _T2, c3, c3, 0, 0),
             (Op.MOV, _T0, 0, c1, 0, 0), (Op.MOV, _T1, 0, c2, 0, 0),
         ]
+    program = [(*ins, 0) for ins in program]
+    if renormalize:
+        program[-1] = (*program[-1][:-1], 1)
+        program += [(*ins, 0) for ins in _renormalization()]
     # Roll C32, pitch -C31, yaw C21.
-    program += [(Op.ANGLE, 7, 0, 0, 0, 0), (Op.ANGLE, 6, 0, 0, 1, 1), (Op.ANGLE, 3, 0, 0, 2, 0)]
+    program += [(Op.ANGLE, 7, 0, 0, 0, 0, 0), (Op.ANGLE, 6, 0, 0, 1, 1, 0),
+                (Op.ANGLE, 3, 0, 0, 2, 0, 0)]
+    return program
+
+
+def _renormalization():
+    # Rows X = 0-2, Y = 3-5, Z = 6-8; the increments' and dt's registers are free by now.
+    a, b, h = 9, 10, _DTF
+    half, three = 0, 1                                  # CONSTANTS
+    program = [(Op.MUL, 0, 3, a, 0, 0), (Op.MUL, 1, 4, b, 0, 0), (Op.ADD, a, b, a, 0, 0),
+               (Op.MUL, 2, 5, b, 0, 0), (Op.ADD, a, b, a, 0, 0),           # e = X . Y
+               (Op.CONST, 0, 0, b, half, 0), (Op.MUL, a, b, h, 0, 0)]     # h = e / 2
+    for i in range(3):                                  # X -= h Y, Y -= h X (old rows)
+        program += [(Op.MUL, h, 3 + i, _T1, 0, 0), (Op.SUB, i, _T1, _T2, 0, 0),
+                    (Op.MUL, h, i, _T1, 0, 0), (Op.SUB, 3 + i, _T1, 3 + i, 0, 0),
+                    (Op.MOV, _T2, 0, i, 0, 0)]
+    for z, (p, q) in enumerate([(1, 2), (2, 0), (0, 1)]):          # Z = X x Y
+        program += [(Op.MUL, p, 3 + q, _T1, 0, 0), (Op.MUL, q, 3 + p, _T2, 0, 0),
+                    (Op.SUB, _T1, _T2, 6 + z, 0, 0)]
+    for base in (0, 3, 6):                              # R *= (3 - |R|^2) / 2
+        r0, r1, r2 = base, base + 1, base + 2
+        program += [(Op.MUL, r0, r0, _T0, 0, 0), (Op.MUL, r1, r1, _T1, 0, 0),
+                    (Op.ADD, _T0, _T1, _T0, 0, 0), (Op.MUL, r2, r2, _T1, 0, 0),
+                    (Op.ADD, _T0, _T1, _T0, 0, 0), (Op.CONST, 0, 0, _T1, three, 0),
+                    (Op.SUB, _T1, _T0, _T1, 0, 0), (Op.CONST, 0, 0, _T0, half, 0),
+                    (Op.MUL, _T1, _T0, _T1, 0, 0), (Op.MUL, r0, _T1, r0, 0, 0),
+                    (Op.MUL, r1, _T1, r1, 0, 0), (Op.MUL, r2, _T1, r2, 0, 0)]
     return program
 
 
 def _float_const(fmt, value):
-    """The word of ``value`` in ``fmt`` for 0 and powers of two (what the engine needs)."""
-    if value == 0:
+    """The word of ``value`` in ``fmt``; it must be zero or exactly representable (the
+    engine's constants: 0, 0.5, 1, 3)."""
+    v = Fraction(value)
+    if v == 0:
         return 0
-    exp = fmt.bias
-    while abs(value) > 1:
-        value, exp = value / 2, exp + 1
-    while abs(value) < 1:
-        value, exp = value * 2, exp - 1
-    assert abs(value) == 1 and 0 < exp <= fmt.max_exp
-    return (value < 0) << (fmt.width - 1) | exp << fmt.frac_bits
+    exp, mag = fmt.bias, abs(v)
+    while mag >= 2:
+        mag, exp = mag / 2, exp + 1
+    while mag < 1:
+        mag, exp = mag * 2, exp - 1
+    frac = (mag - 1) * (1 << fmt.frac_bits)
+    assert frac.denominator == 1 and 0 < exp <= fmt.max_exp, value
+    return (v < 0) << (fmt.width - 1) | exp << fmt.frac_bits | int(frac)
 
 
 class DCMEngine(wiring.Component):
@@ -129,6 +171,9 @@ class DCMEngine(wiring.Component):
     angle : FixedFormat
         Format of the Euler angles (default Q2.14: "angular precision, in radians, beyond 14
         bits will have no impact", Control Loop).
+    renormalize : int
+        Renormalise the matrix (:func:`sim.attitude.renormalize`, beyond the paper) after
+        every this many updates; 0 (the default, the paper's) never. ``"minimal"`` only.
 
     Members
     -------
@@ -143,11 +188,16 @@ class DCMEngine(wiring.Component):
         Sticky: some float operation saturated.
     """
     def __init__(self, fmt=FloatFormat(), architecture="paper", *, rate_fixed, dt_fixed,
-                 angle=FixedFormat(2, 14)):
+                 angle=FixedFormat(2, 14), renormalize=0):
         check_float_format(fmt)
         if architecture not in ARCHITECTURES:
             raise ValueError(f"architecture must be one of {', '.join(map(repr, ARCHITECTURES))}"
                              f", not {architecture!r}")
+        check_int("renormalize", renormalize, 0, 1 << 16)
+        if renormalize and architecture != "minimal":
+            raise ValueError(f"renormalize is implemented for architecture 'minimal' only, "
+                             f"not {architecture!r}")
+        self._renormalize = renormalize
         check_fixed_format(rate_fixed)
         check_fixed_format(dt_fixed)
         check_fixed_format(angle)
@@ -190,7 +240,7 @@ class DCMEngine(wiring.Component):
         if self._architecture == "paper":
             return 1 + 5 + 2 + 9 * 8 + 4 + 1
         add_bound = self._add.latency
-        ops = minimal_program()
+        ops = minimal_program(bool(self._renormalize))
         sums = sum(op in (Op.ADD, Op.SUB) for op, *_ in ops)
         # Every other instruction: its issue cycle and its one-cycle unit; a sum: issue + adder.
         return 1 + sums * (1 + add_bound) + (len(ops) - sums) * 2 + 1
@@ -389,10 +439,11 @@ class DCMEngine(wiring.Component):
         m = Module()
         fmt = self._fmt
         sign_bit = 1 << (fmt.width - 1)
-        program = minimal_program()
-        words = [{"op": op, "a": a, "b": b, "dst": dst, "k": k, "neg": neg,
+        program = minimal_program(bool(self._renormalize))
+        words = [{"op": op, "a": a, "b": b, "dst": dst, "k": k, "neg": neg, "skip": skip,
                   "last": n == len(program) - 1}
-                 for n, (op, a, b, dst, k, neg) in enumerate(program)]
+                 for n, (op, a, b, dst, k, neg, skip) in enumerate(program)]
+        angles_start = next(n for n, ins in enumerate(program) if ins[0] == Op.ANGLE)
         m.submodules.program = rom = Memory(shape=INSTRUCTION, depth=len(words), init=words)
         m.submodules.rf = rf = self._rf
         fetch = rom.read_port(domain="comb")
@@ -434,8 +485,15 @@ class DCMEngine(wiring.Component):
                 hit = hit | (ins.op == op)
             return hit
 
+        # Updates since the last renormalisation; one is due at the N-th.
+        count = Signal(range(max(self._renormalize, 1)))
+        due = count == self._renormalize - 1
+
         def advance():
-            m.d.sync += pc.eq(pc + 1)
+            with m.If(ins.skip & ~due):
+                m.d.sync += pc.eq(angles_start)
+            with m.Else():
+                m.d.sync += pc.eq(pc + 1)
             with m.If(ins.last):
                 m.next = "OUTPUT"
             with m.Else():
@@ -451,6 +509,10 @@ class DCMEngine(wiring.Component):
             with m.State("ISSUE"):
                 with m.If(ins.op == Op.MOV):
                     m.d.comb += [write.data.eq(a), write.en.eq(1)]
+                    advance()
+                with m.Elif(ins.op == Op.CONST):
+                    half, three = (_float_const(fmt, v) for v in CONSTANTS)
+                    m.d.comb += [write.data.eq(Mux(ins.k == 0, half, three)), write.en.eq(1)]
                     advance()
                 with m.Else():
                     for unit, ops in units:
@@ -483,6 +545,8 @@ class DCMEngine(wiring.Component):
                 ]
                 with m.If(self.o.ready):
                     m.d.sync += saturated.eq(0)
+                    if self._renormalize:
+                        m.d.sync += count.eq(Mux(due, 0, count + 1))
                     m.next = "IDLE"
         return m
 

@@ -30,8 +30,8 @@ from sim import fpmodel
 
 __all__ = ["DEFAULT_SAMPLE_RATE", "DEFAULT_INIT_PERIOD", "bias_bits", "modified_init_period",
            "corrected_format", "dt_format", "correct", "identity", "increments", "dcm_step",
-           "propagate", "euler", "EULER_INDEX", "reference_propagate", "Motion", "fig7_motion",
-           "dcm_from_euler"]
+           "renormalize", "propagate", "euler", "EULER_INDEX", "reference_propagate", "Motion",
+           "fig7_motion", "dcm_from_euler"]
 
 
 def correct(rates, b):
@@ -82,15 +82,45 @@ def dcm_step(fmt, c, theta):
     return s.reshape(c.shape)
 
 
-def propagate(fmt, theta, c0=None):
+def renormalize(fmt, c):
+    """Premerlani and Bizard's orthogonality correction (beyond the paper), in this order of
+    float operations on the rows X, Y, Z of ``c`` (words ``(..., 9)``):
+
+    * ``e = (x0 y0 + x1 y1) + x2 y2`` and ``h = e * 0.5``;
+    * per element, ``x_i' = x_i - h y_i`` and ``y_i' = y_i - h x_i`` (from the old rows);
+    * ``Z' = X' x Y'``: ``z0 = x1 y2 - x2 y1``, ``z1 = x2 y0 - x0 y2``, ``z2 = x0 y1 - x1 y0``;
+    * each row R scaled by ``s = (3 - ((r0 r0 + r1 r1) + r2 r2)) * 0.5``: ``r_i s``.
+    """
+    mul, add, sub = (lambda a, b, f=f: f(fmt, a, b) for f in (fpmodel.mul, fpmodel.add,
+                                                             fpmodel.sub))
+    c = np.asarray(c, np.uint64)
+    x, y = [c[..., k] for k in range(3)], [c[..., 3 + k] for k in range(3)]
+    half, three = fpmodel.encode(fmt, 0.5), fpmodel.encode(fmt, 3.0)
+    h = mul(add(add(mul(x[0], y[0]), mul(x[1], y[1])), mul(x[2], y[2])), half)
+    x, y = ([sub(x[i], mul(h, y[i])) for i in range(3)],
+            [sub(y[i], mul(h, x[i])) for i in range(3)])
+    z = [sub(mul(x[1], y[2]), mul(x[2], y[1])), sub(mul(x[2], y[0]), mul(x[0], y[2])),
+         sub(mul(x[0], y[1]), mul(x[1], y[0]))]
+    rows = []
+    for r in (x, y, z):
+        n = add(add(mul(r[0], r[0]), mul(r[1], r[1])), mul(r[2], r[2]))
+        scale = mul(sub(three, n), half)
+        rows += [mul(r[i], scale) for i in range(3)]
+    return np.stack(rows, -1)
+
+
+def propagate(fmt, theta, c0=None, *, renormalize_every=0):
     """The matrices after each update: words ``(n, ..., 9)`` from increments ``(n, ..., 3)``,
-    starting from ``c0`` (default the identity: a level start)."""
+    starting from ``c0`` (default the identity: a level start). With ``renormalize_every=N``
+    the matrix is renormalised (:func:`renormalize`) after every N-th update."""
     theta = np.asarray(theta, np.uint64)
     c = identity(fmt) if c0 is None else np.asarray(c0, np.uint64)
     c = np.broadcast_to(c, theta.shape[1:-1] + (9,))
     out = np.empty(theta.shape[:-1] + (9,), np.uint64)
     for k in range(len(theta)):
         c = dcm_step(fmt, c, theta[k])
+        if renormalize_every and (k + 1) % renormalize_every == 0:
+            c = renormalize(fmt, c)
         out[k] = c
     return out
 

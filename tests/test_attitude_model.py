@@ -119,3 +119,23 @@ def test_paper_format_arithmetic_error_within_a_hundredth_of_a_degree():
     angles = attitude.euler(fmt, angle, c)
     assert np.abs(angles[:, 0] / 2**14 - got[:, 2, 1]).max() <= 2**-15
     assert np.abs(angles[:, 1] / 2**14 + got[:, 2, 0]).max() <= 2**-15
+
+
+def test_renormalization_keeps_the_matrix_orthogonal():
+    # A coarse format drifts from orthogonality over 30 s of the profile (0.12 off); renormalising
+    # every 10 updates holds it within a few of its 2**-12 steps.
+    fmt = FloatFormat(6, 12)
+    f = float(attitude.DEFAULT_SAMPLE_RATE)
+    t = np.arange(1, int(30 * f) + 1) / f
+    rates = np.round(attitude.fig7_motion().body_rates(t) / (8500 / 32_768_000)) * 17
+    dt = np.full(len(t), 3)
+    rf, df = attitude.corrected_format(21, 16, 0), attitude.dt_format(18, 10)
+    theta = attitude.increments(fmt, rf, df, rates.astype(np.int64), dt)
+
+    def worst(c):
+        m = fpmodel.decode(fmt, c).reshape(-1, 3, 3)
+        return np.abs(m @ np.swapaxes(m, -1, -2) - np.eye(3)).max()
+
+    plain = worst(attitude.propagate(fmt, theta))
+    renormalised = worst(attitude.propagate(fmt, theta, renormalize_every=10))
+    assert renormalised < plain / 10 and renormalised < 20 * 2 ** -12

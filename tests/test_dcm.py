@@ -29,13 +29,13 @@ def sensor_samples(start, n, b, bias=(0.012, -0.021, 0.004), seed=0):
     return counts * 17, np.full(len(counts), 3, np.int64)     # one 3 ms tick: 3 x 2**-10 s
 
 
-def model_run(fmt, b, rates, dt, angle):
+def model_run(fmt, b, rates, dt, angle, renormalize=0):
     _, corrected = attitude.correct(rates, b)
     dt = dt[1 << b:]
     rf = attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b)
     df = attitude.dt_format(DT_WIDTH, TIME_SCALE)
     theta = attitude.increments(fmt, rf, df, corrected, dt)
-    c = attitude.propagate(fmt, theta)
+    c = attitude.propagate(fmt, theta, renormalize_every=renormalize)
     return corrected, dt, c, attitude.euler(fmt, angle, c)
 
 
@@ -69,17 +69,18 @@ def run_engine(dut, corrected, dt):
     return out
 
 
-@pytest.mark.parametrize("architecture, fmt, n", [
-    ("paper", FloatFormat(6, 18), 1000),
-    ("paper", FloatFormat(6, 12, "truncate"), 1000),
-    ("minimal", FloatFormat(6, 18), 1000),
-    ("minimal", FloatFormat(5, 10, "truncate"), 150),
+@pytest.mark.parametrize("architecture, fmt, n, renormalize", [
+    ("paper", FloatFormat(6, 18), 1000, 0),
+    ("paper", FloatFormat(6, 12, "truncate"), 1000, 0),
+    ("minimal", FloatFormat(6, 18), 1000, 0),
+    ("minimal", FloatFormat(5, 10, "truncate"), 150, 0),
+    ("minimal", FloatFormat(6, 18), 200, 7),
 ], ids=lambda v: str(v))
-def test_engine_matches_the_model(architecture, fmt, n):
+def test_engine_matches_the_model(architecture, fmt, n, renormalize):
     b, angle = 9, FixedFormat(2, 14)
     rates, dt = sensor_samples(22.0, n, b)
-    corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle)
-    dut = DCMEngine(fmt, architecture, angle=angle,
+    corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle, renormalize)
+    dut = DCMEngine(fmt, architecture, angle=angle, renormalize=renormalize,
                     rate_fixed=attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b),
                     dt_fixed=attitude.dt_format(DT_WIDTH, TIME_SCALE))
     out = run_engine(dut, corrected, dt)
@@ -101,6 +102,11 @@ def test_engine_parameters():
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
     assert rejection(lambda: DCMEngine(architecture="fast", rate_fixed=rf, dt_fixed=df)) == (
         ValueError, "architecture must be one of 'paper', 'minimal', not 'fast'")
+    assert rejection(lambda: DCMEngine(renormalize=10, rate_fixed=rf, dt_fixed=df)) == (
+        ValueError, "renormalize is implemented for architecture 'minimal' only, not 'paper'")
+    assert rejection(lambda: DCMEngine(architecture="minimal", renormalize=-1, rate_fixed=rf,
+                                       dt_fixed=df)) == (
+        ValueError, "renormalize must be an integer between 0 and 65536, not -1")
 
 
 @pytest.mark.parametrize("architecture, n, spacing", [("paper", 300, 90), ("minimal", 60, 1700)])
