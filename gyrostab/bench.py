@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from hdl.fpmath import FloatFormat, FloatAdd, FloatMul
+from hdl.fpmath import FloatFormat, FixedFormat, FloatAdd, FloatMul
 from sim import fpmodel
 
 
@@ -87,12 +87,75 @@ def bench_link(seconds=0.5, baud=115200, cycles_per_bit=5):
             "realtime_factor": seconds / elapsed, "packets": len(emulator.packets)}
 
 
+def bench_attitude_model(updates=2000, batch=64, seed=0):
+    """Updates per second of the attitude core's bit-accurate model (increments, eq. 8 in the
+    direct form, Euler angles), for one run and for ``batch`` runs at once, and the real-time
+    factors at 333 Hz."""
+    from sim import attitude
+    fmt = FloatFormat()
+    rng = np.random.default_rng(seed)
+    rate_fixed, dt_fixed = attitude.corrected_format(21, 16, 0), attitude.dt_format(18, 10)
+    f = float(attitude.DEFAULT_SAMPLE_RATE)
+    results = {}
+    for runs in (1, batch):
+        rates = rng.integers(-5000, 5000, (updates, runs, 3)) * 17
+        dt = np.full((updates, runs), 3)
+        start = time.perf_counter()
+        c = attitude.propagate(fmt, attitude.increments(fmt, rate_fixed, dt_fixed, rates, dt))
+        attitude.euler(fmt, FixedFormat(2, 14), c)
+        per_s = updates * runs / (time.perf_counter() - start)
+        results[runs] = {"updates_per_s": per_s, "realtime_factor": per_s / f}
+    return results
+
+
+def bench_dcm_cycles(updates=40, seed=0):
+    """Cycles per update of both DCM architectures in pysim, on random data sets."""
+    from amaranth.sim import Simulator
+    from hdl.dcm_seq import DCMEngine
+    from sim import attitude
+    rng = np.random.default_rng(seed)
+    rate_fixed, dt_fixed = attitude.corrected_format(21, 16, 15), attitude.dt_format(18, 10)
+    results = {}
+    for architecture in ("paper", "minimal"):
+        dut = DCMEngine(FloatFormat(), architecture, rate_fixed=rate_fixed, dt_fixed=dt_fixed)
+        cycles = []
+
+        async def testbench(ctx, dut=dut, cycles=cycles):
+            ctx.set(dut.o.ready, 1)
+            for _ in range(updates):
+                ctx.set(dut.i.payload.rates, [int(r) << 15 for r in rng.integers(-5e4, 5e4, 3)])
+                ctx.set(dut.i.payload.dt, 3)
+                ctx.set(dut.i.valid, 1)
+                await ctx.tick().until(dut.i.ready)
+                ctx.set(dut.i.valid, 0)
+                n = 1
+                while not ctx.get(dut.o.valid):
+                    await ctx.tick()
+                    n += 1
+                cycles.append(n)
+                await ctx.tick()
+
+        sim = Simulator(dut)
+        sim.add_clock(1e-6)
+        sim.add_testbench(testbench)
+        sim.run()
+        results[architecture] = {"min": min(cycles), "mean": sum(cycles) / len(cycles),
+                                 "max": max(cycles), "bound": dut.latency}
+    return results
+
+
 def main(args):
     model = bench_model(args.model_ops)
     print(f"model  add: {model['add_per_s'] / 1e6:6.2f} M op/s   "
           f"mul: {model['mul_per_s'] / 1e6:6.2f} M op/s   (goal >= 1 M op/s each)")
     for name, r in bench_pysim(args.pysim_ops).items():
         print(f"pysim  {name:20s} {r['operations_per_s']:9.0f} op/s")
+    for runs, r in bench_attitude_model().items():
+        print(f"model  attitude core, {runs:2d} run(s) at once  {r['updates_per_s']:9.0f} "
+              f"updates/s = {r['realtime_factor']:6.1f} x real time at 333 Hz (goal >= 100)")
+    for architecture, r in bench_dcm_cycles().items():
+        print(f"pysim  DCM {architecture:8s} cycles per update: min {r['min']}, mean "
+              f"{r['mean']:.0f}, max {r['max']} (bound {r['bound']})")
     link = bench_link()
     print(f"pysim  gx1_link + emulator  {link['cycles_per_s']:9.0f} cycles/s at "
           f"{link['clk_freq'] / 1e3:.0f} kHz: {link['realtime_factor']:.3f} x real time "
