@@ -7,11 +7,12 @@ MUXF5, one wider MUXF (F6/F7/F8) and a two-bit carry chain, so a design needs at
 
     slices >= max(ceil(LUT / 2), ceil(FF / 2), MUXF5, MUXF6 + MUXF7 + MUXF8, ceil(MUXCY / 2))
 
-and that lower bound is what the report calls "slices". LUT counts the LUT sites every cell takes
-(LUT1-4, INV and SRL16 one each, distributed RAM one to four). Synthesis flattens the hierarchy (synchronisers are submodules) and runs
-with ``-nowidelut``: ABC's default depth-oriented mapping into MUXF5-F8 "wide LUTs" doubled the
-LUT count of these blocks, and area is what the paper's Table 3 compares. Where YoWASP's ABC9
-aborts on a netlist, the LUTs are mapped by classic ABC instead and the report says so.
+and that lower bound is what the report calls "slices". LUT counts the LUT sites every cell
+takes (LUT1-4, INV and SRL16 one each, distributed RAM one to four). Synthesis flattens the
+hierarchy (synchronisers are submodules) and runs with ``-nowidelut``: ABC's default depth-
+oriented mapping into MUXF5-F8 "wide LUTs" doubled the LUT count of these blocks, and area is
+what the paper's Table 3 compares. Where YoWASP's ABC9 aborts on a netlist, the LUTs are mapped
+by classic ABC instead and the report says so.
 """
 
 import json

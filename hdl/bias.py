@@ -16,6 +16,7 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .formats import FixedFormat, check_int
+from .pipeline import saturating_increment
 
 
 __all__ = ["DEFAULT_SAMPLE_RATE", "DEFAULT_INIT_PERIOD", "bias_bits", "modified_init_period",
@@ -143,9 +144,7 @@ class BiasSummer(wiring.Component):
                 with m.If(self.remaining == 1):
                     m.d.sync += self.init_done.eq(1)
             with m.Elif(self.o.valid & ~self.o.ready):
-                incremented = self.dropped + 1
-                with m.If(~incremented[-1]):
-                    m.d.sync += self.dropped.eq(incremented)
+                saturating_increment(m, self.dropped)
             with m.Else():
                 m.d.sync += [
                     self.o.valid.eq(1),

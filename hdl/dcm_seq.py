@@ -40,7 +40,8 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .bias import BiasSummer, sample_layout, corrected_format, dt_format
-from .formats import FloatFormat, FixedFormat, check_float_format, check_fixed_format, check_int
+from .formats import (FloatFormat, FixedFormat, check_float_format, check_fixed_format,
+                      check_int)
 from .fpmath import FloatAdd, FloatMul, FixedToFloat, FloatToFixed
 
 

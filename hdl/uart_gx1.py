@@ -30,6 +30,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .formats import check_int
+from .pipeline import saturating_increment
 from .uart import rx_layout, baud_divisor, UARTReceiver, UARTTransmitter
 
 
@@ -114,14 +115,6 @@ def word_layout():
     """Payload of the parser's output: one of a packet's ten words and its index (0-9:
     magnetometer X, Y, Z, accelerometer X, Y, Z, angular rate X, Y, Z, timer ticks)."""
     return data.StructLayout({"word": 16, "index": range(WORDS)})
-
-
-def _saturating_count(m, counter):
-    """Count ``counter`` up by one, stopping at its maximum. The carry out of the increment
-    tells the maximum (free on a carry chain, where an all-ones test would take LUTs)."""
-    incremented = counter + 1
-    with m.If(~incremented[-1]):
-        m.d.sync += counter.eq(incremented)
 
 
 class GX1PacketParser(wiring.Component):
@@ -217,7 +210,7 @@ class GX1PacketParser(wiring.Component):
                 with m.If(byte == self._header):
                     m.next = "WAIT"
                 with m.Else():
-                    _saturating_count(m, self.skipped)
+                    saturating_increment(m, self.skipped)
                     consume(1)
             with m.State("WAIT"):
                 with m.If(avail >= PACKET_LEN):
@@ -239,10 +232,10 @@ class GX1PacketParser(wiring.Component):
                     m.d.sync += total.eq(total + word)
                 with m.Else():
                     with m.If(bad_frame):
-                        _saturating_count(m, self.framing_errors)
+                        saturating_increment(m, self.framing_errors)
                         consume(1)
                     with m.Elif(total != word):
-                        _saturating_count(m, self.checksum_errors)
+                        saturating_increment(m, self.checksum_errors)
                         consume(1)
                     with m.Else():
                         m.d.sync += [k.eq(0), rp.eq(start + 1)]
@@ -263,7 +256,7 @@ class GX1PacketParser(wiring.Component):
                 with m.If(self.o.ready):
                     m.d.sync += [k.eq(k + 2), rp.eq(rp + 1)]
                     with m.If(k == 2 * (WORDS - 1)):
-                        _saturating_count(m, self.good)
+                        saturating_increment(m, self.good)
                         consume(PACKET_LEN)
                     with m.Else():
                         m.next = "READ_HIGH"
@@ -496,7 +489,7 @@ class GX1Protocol(wiring.Component):
 
         def timeout_check():
             with m.If(expired & ~self.packet):
-                _saturating_count(m, self.timeouts)
+                saturating_increment(m, self.timeouts)
                 m.d.sync += [self.sensor_fault.eq(1), waiting.eq(0), sent.eq(0)]
                 m.next = "SEND"
 
@@ -655,5 +648,5 @@ class GX1Link(wiring.Component):
         for name in ("good", "checksum_errors", "framing_errors", "skipped"):
             m.d.comb += getattr(self, name).eq(getattr(parser, name))
         with m.If(uart_rx.overrun):
-            _saturating_count(m, self.overruns)
+            saturating_increment(m, self.overruns)
         return m

@@ -11,8 +11,9 @@ from sim import attitude
 
 def run_summer(dut, rates, dt, *, hold=()):
     """Strobe the samples in, 4 cycles apart; the output of a sample whose index is in
-    ``hold`` is not taken until after the next strobe (so the next sample is dropped). Returns the outputs, the ``remaining`` seen with
-    each sample, and the final ``init_done`` and ``dropped``."""
+    ``hold`` is not taken until after the next strobe (so the next sample is dropped).
+    Returns the outputs, the ``remaining`` seen with each sample, and the final ``init_done``
+    and ``dropped``."""
     out, remaining, final = [], [], {}
 
     async def testbench(ctx):

@@ -8,7 +8,7 @@ from amaranth.sim import Simulator
 from components import rejection
 from hdl.dcm_seq import DCMEngine, AttitudeCore
 from hdl.formats import FloatFormat, FixedFormat
-from sim import attitude, fpmodel
+from sim import attitude
 
 
 RATE_WIDTH, RATE_FRAC = 21, 16          # the sensor interface's rates: counts x 17, 2**-16
