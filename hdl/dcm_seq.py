@@ -11,7 +11,9 @@ Each update takes one sensor data set (bias-corrected rates and dt, fixed point)
    signed fixed point.
 
 This is exactly the computation of :mod:`sim.attitude`, the golden model, rounding for
-rounding; the model is written from the equations, not from this schedule.
+rounding; the model is written from the equations, not from this schedule. Both architectures
+convert the rates and dt on one fixed-to-float converter: dt enters it placed just below the
+rates' sign bit, and its exponent is corrected afterwards, which keeps its rounding exact.
 
 ``architecture="paper"`` is the paper's: "the matrix multiplication is subdivided first into a
 series of dot products and then into a series of additions, each of which is carried out
@@ -34,7 +36,7 @@ normalisation are bit-serial): about 1100-1300.
 
 from fractions import Fraction
 
-from amaranth.hdl import Module, Signal, Const, Mux, signed
+from amaranth.hdl import Module, Signal, Const, Mux, Value, signed
 from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
@@ -156,6 +158,23 @@ def _float_const(fmt, value):
     return (v < 0) << (fmt.width - 1) | exp << fmt.frac_bits | int(frac)
 
 
+def _dt_placement(fmt, rate_fixed, dt_fixed):
+    """How dt goes through the rate converter: ``(shift, offset)`` such that converting
+    ``dt << shift`` as a rate and adding ``offset`` to the exponent gives ``float(dt)``
+    exactly (the same significant bits, so the same rounding). Both the intermediate and the
+    result of every non-zero dt must be normal numbers of ``fmt``; otherwise ValueError."""
+    dt_bits = dt_fixed.width - 1                        # unsigned
+    shift = rate_fixed.width - 1 - dt_bits
+    offset = rate_fixed.frac_bits - dt_fixed.frac_bits - shift
+    lowest = min(shift - rate_fixed.frac_bits, -dt_fixed.frac_bits)
+    highest = max(dt_bits + shift - rate_fixed.frac_bits, dt_bits - dt_fixed.frac_bits)
+    if shift < 0 or lowest < 1 - fmt.bias or highest > fmt.max_exp - fmt.bias:
+        raise ValueError(f"dt_fixed {dt_fixed.describe()} cannot share the converter of "
+                         f"rate_fixed {rate_fixed.describe()} in {fmt.describe()}: dt must fit "
+                         f"below the rates' sign bit and every dt be a normal number")
+    return shift, offset
+
+
 class DCMEngine(wiring.Component):
     """Propagates the direction cosine matrix once per data set; see the module docstring.
 
@@ -167,8 +186,10 @@ class DCMEngine(wiring.Component):
     architecture : str
         One of :data:`ARCHITECTURES`.
     rate_fixed, dt_fixed : FixedFormat
-        Formats of the corrected rates and of dt (:func:`sim.attitude.corrected_format`,
-        :func:`sim.attitude.dt_format`); dt is unsigned, one bit narrower than ``dt_fixed``.
+        Formats of the corrected rates and of dt (:func:`hdl.bias.corrected_format`,
+        :func:`hdl.bias.dt_format`); dt is unsigned, one bit narrower than ``dt_fixed``. dt
+        goes through the rates' converter, placed below their sign bit, its exponent
+        corrected after: so both must fit the float format (else ValueError).
     angle : FixedFormat
         Format of the Euler angles (default Q2.14: "angular precision, in radians, beyond 14
         bits will have no impact", Control Loop).
@@ -205,6 +226,7 @@ class DCMEngine(wiring.Component):
         self._fmt = fmt
         self._architecture = architecture
         self._rate_fixed, self._dt_fixed, self._angle = rate_fixed, dt_fixed, angle
+        self._dt_shift, self._dt_offset = _dt_placement(fmt, rate_fixed, dt_fixed)
         identity = [_float_const(fmt, 1 if r == c else 0) for r in range(3) for c in range(3)]
         members = {
             "i": In(stream.Signature(sample_layout(rate_fixed.width, dt_fixed.width - 1))),
@@ -236,7 +258,8 @@ class DCMEngine(wiring.Component):
     def latency(self):
         """Cycles from taking a data set on ``i`` to its angles on ``o``. ``"paper"``: exactly
         this (1 to take it, 5 to convert, 2 for the increments, 8 per element for nine
-        elements, 4 for the angles, 1 to show them). ``"minimal"``: a bound, with every sum
+        elements, 4 for the angles, 1 to show them; the four conversions overlap in the 5).
+        ``"minimal"``: a bound, with every sum
         at the iterative adder's bound. tests/test_dcm.py measures both."""
         if self._architecture == "paper":
             return 1 + 5 + 2 + 9 * 8 + 4 + 1
@@ -248,6 +271,18 @@ class DCMEngine(wiring.Component):
 
     pipelined = False
 
+    def _dt_input(self, dt):
+        """dt placed for the rate converter."""
+        return dt << self._dt_shift
+
+    def _dt_word(self, word):
+        """The rate converter's word for a placed dt, as ``float(dt)``: the exponent moved by
+        the placement's offset (zero stays zero)."""
+        fmt = self._fmt
+        word = Value.cast(word)
+        exp = word[fmt.frac_bits:fmt.frac_bits + fmt.exp_bits]
+        return Mux(exp == 0, word, word + (self._dt_offset << fmt.frac_bits))
+
     def elaborate(self, platform):
         if self._architecture == "minimal":
             return self._elaborate_minimal()
@@ -256,8 +291,7 @@ class DCMEngine(wiring.Component):
         sign_bit = 1 << (fmt.width - 1)
         one = Const(_float_const(fmt, 1), fmt.width)
 
-        m.submodules.cvt_rate = cvt_rate = FixedToFloat(self._rate_fixed, fmt)
-        m.submodules.cvt_dt = cvt_dt = FixedToFloat(self._dt_fixed, fmt)
+        m.submodules.cvt = cvt = FixedToFloat(self._rate_fixed, fmt)
         muls = [FloatMul(fmt) for _ in range(3)]
         for k, mul in enumerate(muls):
             m.submodules[f"mul{k}"] = mul
@@ -274,9 +308,8 @@ class DCMEngine(wiring.Component):
         saturated = Signal()
         row = Signal(range(3))
         col = Signal(range(3))
-        issued = Signal(range(4))
-        taken = Signal(range(4))
-        dt_issued, dt_taken = Signal(), Signal()
+        issued = Signal(range(5))
+        taken = Signal(range(5))
 
         def flag(result):
             with m.If(result.overflow):
@@ -299,36 +332,29 @@ class DCMEngine(wiring.Component):
                 m.d.comb += self.i.ready.eq(1)
                 with m.If(self.i.valid):
                     m.d.sync += [r.eq(self.i.payload.rates[k]) for k, r in enumerate(rates)]
-                    m.d.sync += [dt.eq(self.i.payload.dt), issued.eq(0), taken.eq(0),
-                                 dt_issued.eq(0), dt_taken.eq(0)]
+                    m.d.sync += [dt.eq(self.i.payload.dt), issued.eq(0), taken.eq(0)]
                     m.next = "CONVERT"
 
             with m.State("CONVERT"):
-                # The three rates through one converter, dt through the other.
+                # The three rates, then dt, through one converter.
                 m.d.comb += [
-                    cvt_rate.i.valid.eq(issued != 3),
-                    cvt_rate.i.payload.eq(Mux(issued == 0, rates[0],
-                                              Mux(issued == 1, rates[1], rates[2]))),
-                    cvt_rate.o.ready.eq(1),
-                    cvt_dt.i.valid.eq(~dt_issued),
-                    cvt_dt.i.payload.eq(dt),
-                    cvt_dt.o.ready.eq(1),
+                    cvt.i.valid.eq(issued != 4),
+                    cvt.i.payload.eq(Mux(issued == 0, rates[0],
+                                         Mux(issued == 1, rates[1],
+                                             Mux(issued == 2, rates[2], self._dt_input(dt))))),
+                    cvt.o.ready.eq(1),
                 ]
-                with m.If(cvt_rate.i.valid & cvt_rate.i.ready):
+                with m.If(cvt.i.valid & cvt.i.ready):
                     m.d.sync += issued.eq(issued + 1)
-                with m.If(cvt_dt.i.valid & cvt_dt.i.ready):
-                    m.d.sync += dt_issued.eq(1)
-                with m.If(cvt_rate.o.valid):
-                    flag(cvt_rate.o.payload)
+                with m.If(cvt.o.valid):
+                    flag(cvt.o.payload)
                     m.d.sync += taken.eq(taken + 1)
                     for k in range(3):
                         with m.If(taken == k):
-                            m.d.sync += theta[k].eq(cvt_rate.o.payload.value)
-                with m.If(cvt_dt.o.valid):
-                    flag(cvt_dt.o.payload)
-                    m.d.sync += [dtf.eq(cvt_dt.o.payload.value), dt_taken.eq(1)]
-                with m.If((taken == 3) & dt_taken):
-                    m.next = "THETA"
+                            m.d.sync += theta[k].eq(cvt.o.payload.value)
+                    with m.If(taken == 3):
+                        m.d.sync += dtf.eq(self._dt_word(cvt.o.payload.value))
+                        m.next = "THETA"
 
             with m.State("THETA"):
                 for k, mul in enumerate(muls):
@@ -452,8 +478,7 @@ class DCMEngine(wiring.Component):
         read_b = rf.read_port(domain="comb")
         write = rf.write_port()
 
-        m.submodules.cvt_rate = cvt_rate = FixedToFloat(self._rate_fixed, fmt)
-        m.submodules.cvt_dt = cvt_dt = FixedToFloat(self._dt_fixed, fmt)
+        m.submodules.cvt = cvt = FixedToFloat(self._rate_fixed, fmt)
         m.submodules.mul = mul = FloatMul(fmt)
         m.submodules.add = add = self._add
         m.submodules.to_fixed = to_fixed = FloatToFixed(fmt, self._angle)
@@ -469,16 +494,16 @@ class DCMEngine(wiring.Component):
             fetch.addr.eq(pc), read_a.addr.eq(ins.a), read_b.addr.eq(ins.b),
             a.eq(read_a.data ^ Mux(ins.neg, sign_bit, 0)),
             write.addr.eq(ins.dst),
-            cvt_rate.i.payload.eq(Mux(ins.k == 0, rates[0], Mux(ins.k == 1, rates[1], rates[2]))),
-            cvt_dt.i.payload.eq(dt),
+            cvt.i.payload.eq(Mux(ins.op == Op.CVT_DT, self._dt_input(dt),
+                                 Mux(ins.k == 0, rates[0], Mux(ins.k == 1, rates[1], rates[2])))),
             mul.i.payload.a.eq(a), mul.i.payload.b.eq(read_b.data),
             add.i.payload.a.eq(a), add.i.payload.b.eq(read_b.data),
             add.i.payload.sub.eq(ins.op == Op.SUB),
             to_fixed.i.payload.eq(a),
         ]
         # Each operation's unit, by the instruction's op.
-        units = [(cvt_dt, (Op.CVT_DT,)), (cvt_rate, (Op.CVT_RATE,)), (mul, (Op.MUL,)),
-                 (add, (Op.ADD, Op.SUB)), (to_fixed, (Op.ANGLE,))]
+        units = [(cvt, (Op.CVT_DT, Op.CVT_RATE)), (mul, (Op.MUL,)), (add, (Op.ADD, Op.SUB)),
+                 (to_fixed, (Op.ANGLE,))]
 
         def uses(ops):
             hit = ins.op == ops[0]
@@ -523,9 +548,12 @@ class DCMEngine(wiring.Component):
             with m.State("WAIT"):
                 for unit, ops in units:
                     m.d.comb += unit.o.ready.eq(uses(ops))
-                for unit, ops in units[:4]:
+                for unit, ops in units[:3]:
                     with m.If(uses(ops) & unit.o.valid):
-                        m.d.comb += [write.data.eq(unit.o.payload.value), write.en.eq(1)]
+                        value = unit.o.payload.value
+                        if unit is cvt:
+                            value = Mux(ins.op == Op.CVT_DT, self._dt_word(value), value)
+                        m.d.comb += [write.data.eq(value), write.en.eq(1)]
                         with m.If(unit.o.payload.overflow):
                             m.d.sync += self.overflow.eq(1)
                         advance()

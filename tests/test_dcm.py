@@ -107,6 +107,12 @@ def test_engine_parameters():
     assert rejection(lambda: DCMEngine(architecture="minimal", renormalize=-1, rate_fixed=rf,
                                        dt_fixed=df)) == (
         ValueError, "renormalize must be an integer between 0 and 65536, not -1")
+    # dt shares the rates' converter: with a 4-bit exponent (smallest normal 2**-6) a 3 ms
+    # tick of 2**-10 s cannot be a normal number.
+    assert rejection(lambda: DCMEngine(FloatFormat(4, 12), rate_fixed=rf, dt_fixed=df)) == (
+        ValueError, "dt_fixed Q9.10 cannot share the converter of rate_fixed Q6.25 in "
+                    "float(e4, m12, nearest_even): dt must fit below the rates' sign bit and "
+                    "every dt be a normal number")
 
 
 @pytest.mark.parametrize("architecture, n, spacing", [("paper", 300, 90), ("minimal", 60, 1700)])
