@@ -24,7 +24,7 @@ first row and, when a row is done, rotates the rows up and puts the new row last
 operand needs a row multiplexer. 85 cycles per update.
 
 ``architecture="minimal"`` trades time for area: one float multiplier, the iterative
-(bit-serial) float adder, and the matrix, the increments and three temporaries in a 16-word
+(bit-serial) float adder, the iterative fixed-to-float converter, and the matrix, the increments and three temporaries in a 16-word
 register file in distributed RAM, run by a 52-instruction program (:func:`minimal_program`).
 It uses the structure of ``I + Theta x``: the ones need no product (``x * 1 = x`` exactly) and
 the negated angles become subtractions (``x * -y = -(x * y)`` exactly, and ``+`` commutes),
@@ -237,7 +237,9 @@ class DCMEngine(wiring.Component):
             members["matrix"] = Out(data.ArrayLayout(fmt.width, 9), init=identity)
         else:
             self._rf = Memory(shape=fmt.width, depth=16, init=identity)
-            self._add = FloatAdd(fmt, "iterative")      # here for its latency bound
+            # Here for their latency bounds.
+            self._add = FloatAdd(fmt, "iterative")
+            self._cvt = FixedToFloat(rate_fixed, fmt, "iterative")
         super().__init__(members)
 
     @property
@@ -263,11 +265,11 @@ class DCMEngine(wiring.Component):
         at the iterative adder's bound. tests/test_dcm.py measures both."""
         if self._architecture == "paper":
             return 1 + 5 + 2 + 9 * 8 + 4 + 1
-        add_bound = self._add.latency
-        ops = minimal_program(bool(self._renormalize))
-        sums = sum(op in (Op.ADD, Op.SUB) for op, *_ in ops)
-        # Every other instruction: its issue cycle and its one-cycle unit; a sum: issue + adder.
-        return 1 + sums * (1 + add_bound) + (len(ops) - sums) * 2 + 1
+        ops = [op for op, *_ in minimal_program(bool(self._renormalize))]
+        slow = {Op.ADD: self._add.latency, Op.SUB: self._add.latency,
+                Op.CVT_DT: self._cvt.latency, Op.CVT_RATE: self._cvt.latency}
+        # Every instruction: its issue cycle and its unit (one cycle but for the slow ones).
+        return 1 + sum(1 + slow.get(op, 1) for op in ops) + 1
 
     pipelined = False
 
@@ -478,7 +480,7 @@ class DCMEngine(wiring.Component):
         read_b = rf.read_port(domain="comb")
         write = rf.write_port()
 
-        m.submodules.cvt = cvt = FixedToFloat(self._rate_fixed, fmt)
+        m.submodules.cvt = cvt = self._cvt
         m.submodules.mul = mul = FloatMul(fmt)
         m.submodules.add = add = self._add
         m.submodules.to_fixed = to_fixed = FloatToFixed(fmt, self._angle)

@@ -40,12 +40,13 @@ __all__ = [
     "FloatFormat", "FixedFormat", "ROUNDING_MODES",
     "operands_layout", "result_layout",
     "FloatAdd", "FloatMul", "FixedToFloat", "FloatToFixed",
-    "ADD_ARCHITECTURES",
+    "ADD_ARCHITECTURES", "CONVERTER_ARCHITECTURES",
 ]
 
 
 #: Architectures of :class:`FloatAdd`.
 ADD_ARCHITECTURES = ("parallel", "iterative")
+CONVERTER_ARCHITECTURES = ("parallel", "iterative")
 
 
 def operands_layout(fmt):
@@ -478,7 +479,13 @@ class FloatMul(wiring.Component):
 
 
 class FixedToFloat(wiring.Component):
-    """Converter from signed fixed point to float, rounding by ``fmt.rounding``; latency 1.
+    """Converter from signed fixed point to float, rounding by ``fmt.rounding``.
+
+    ``architecture="parallel"`` normalises with a leading-zero count and a barrel shifter:
+    latency 1, one conversion per cycle. ``"iterative"`` (minimal area) shifts the magnitude
+    left one place per cycle until its leading one is at the top: latency ``lz + 2`` for a
+    value with ``lz`` leading zeros in ``fixed.width`` bits (2 for zero), at most
+    ``fixed.width + 1`` (:attr:`latency`), one conversion at a time. Both round alike.
 
     Parameters
     ----------
@@ -486,20 +493,24 @@ class FixedToFloat(wiring.Component):
         Format of the input.
     fmt : FloatFormat
         Format of the result; out-of-range values saturate or flush as the format defines.
+    architecture : str
+        ``"parallel"`` or ``"iterative"``.
 
     Members
     -------
     i : ``In(stream.Signature(signed(fixed.width)))``
     o : ``Out(stream.Signature(result_layout(fmt)))``
     """
-    latency = 1
-    pipelined = True
-
-    def __init__(self, fixed, fmt=FloatFormat()):
+    def __init__(self, fixed, fmt=FloatFormat(), architecture="parallel"):
         check_fixed_format(fixed)
         check_float_format(fmt)
+        if architecture not in CONVERTER_ARCHITECTURES:
+            raise ValueError(f"architecture must be one of "
+                             f"{', '.join(map(repr, CONVERTER_ARCHITECTURES))}, "
+                             f"not {architecture!r}")
         self._fixed = fixed
         self._fmt = fmt
+        self._architecture = architecture
         super().__init__({
             "i": In(stream.Signature(signed(fixed.width))),
             "o": Out(stream.Signature(result_layout(fmt))),
@@ -513,26 +524,64 @@ class FixedToFloat(wiring.Component):
     def fmt(self):
         return self._fmt
 
+    @property
+    def architecture(self):
+        return self._architecture
+
+    @property
+    def latency(self):
+        return 1 if self._architecture == "parallel" else self._fixed.width + 1
+
+    @property
+    def pipelined(self):
+        return self._architecture == "parallel"
+
     def elaborate(self, platform):
         m = Module()
         fmt, fixed = self._fmt, self._fixed
         p, n = fmt.man_bits, fixed.width
-        advance = stall_pipeline(m, self.i, self.o, latency=1)
+        norm = Signal(max(n, p) + 2)    # leading one at the top, two bits below for rounding
+        top = len(norm)
+        exp = Signal(signed(max(bits_for(n + fmt.bias), fmt.exp_bits) + 2))
+        result = Signal(result_layout(fmt))
         v = self.i.payload
         mag = Signal(n)                 # |v| <= 2**(n-1) fits n unsigned bits
         m.d.comb += mag.eq(Mux(v < 0, -v, v))
-        lz = _leading_zeros(m, mag)
-        norm = Signal(max(n, p) + 2)    # leading one at the top, two bits below for rounding
-        m.d.comb += norm.eq((mag << lz) << (len(norm) - n))
-        exp = Signal(signed(max(bits_for(n + fmt.bias), fmt.exp_bits) + 2))
-        m.d.comb += exp.eq((n - 1 - fixed.frac_bits + fmt.bias) - lz)
-        top = len(norm)
-        result = Signal(result_layout(fmt))
-        _round_pack(m, fmt, result, sign=v < 0, exp=exp, mant=norm[top - p:],
-                    guard=norm[top - p - 1], sticky=_any(norm[:top - p - 1]),
-                    zero=mag == 0)
-        with m.If(advance):
-            m.d.sync += self.o.payload.eq(result)
+
+        if self._architecture == "parallel":
+            advance = stall_pipeline(m, self.i, self.o, latency=1)
+            lz = _leading_zeros(m, mag)
+            m.d.comb += [norm.eq((mag << lz) << (top - n)),
+                         exp.eq((n - 1 - fixed.frac_bits + fmt.bias) - lz)]
+            _round_pack(m, fmt, result, sign=v < 0, exp=exp, mant=norm[top - p:],
+                        guard=norm[top - p - 1], sticky=_any(norm[:top - p - 1]),
+                        zero=mag == 0)
+            with m.If(advance):
+                m.d.sync += self.o.payload.eq(result)
+            return m
+
+        # Iterative: the same normalisation, one place per cycle.
+        shifts = Signal(range(n + 1))
+        sign, zero = Signal(), Signal()
+        m.d.comb += exp.eq((n - 1 - fixed.frac_bits + fmt.bias) - shifts)
+        _round_pack(m, fmt, result, sign=sign, exp=exp, mant=norm[top - p:],
+                    guard=norm[top - p - 1], sticky=_any(norm[:top - p - 1]), zero=zero)
+        with m.FSM():
+            with m.State("IDLE"):
+                m.d.comb += self.i.ready.eq(1)
+                with m.If(self.i.valid):
+                    m.d.sync += [norm.eq(mag << (top - n)), shifts.eq(0), sign.eq(v < 0),
+                                 zero.eq(mag == 0)]
+                    m.next = "SHIFT"
+            with m.State("SHIFT"):
+                with m.If(zero | norm[top - 1]):
+                    m.next = "DONE"
+                with m.Else():
+                    m.d.sync += [norm.eq(norm << 1), shifts.eq(shifts + 1)]
+            with m.State("DONE"):
+                m.d.comb += [self.o.valid.eq(1), self.o.payload.eq(result)]
+                with m.If(self.o.ready):
+                    m.next = "IDLE"
         return m
 
 

@@ -151,6 +151,22 @@ def test_fixed_to_float_matches_model(fmt, fixed):
 
 
 @pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
+def test_iterative_fixed_to_float_matches_model(fmt, fixed):
+    rng = np.random.default_rng(fixed.width + 2)
+    ints = _fixed_vectors(fixed, rng, N_RANDOM // 4)
+    dut = FixedToFloat(fixed, fmt, "iterative")
+    run = run_stream(dut, [int(v) & ((1 << fixed.width) - 1) for v in ints], valid_prob=0.7,
+                     ready_prob=0.6, seed=5)
+    want = pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
+    first, count = _mismatches(run.outputs, want, ints, ints)
+    assert count == 0, f"{count} mismatches, first: {first}"
+    # One place per cycle: the leading zeros of |v| in fixed.width bits, plus 2.
+    lz = [fixed.width - abs(int(v)).bit_length() if v else 0 for v in ints]
+    assert run.latencies == [z + 2 for z in lz]
+    assert max(run.latencies) <= dut.latency == fixed.width + 1
+
+
+@pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
 def test_float_to_fixed_matches_model(fmt, fixed):
     rng = np.random.default_rng(fixed.width + 1)
     corners = [w for c in corner_pairs(fmt) for w in c[1:]]
@@ -180,5 +196,7 @@ def test_parameter_errors():
         TypeError, "fmt must be a FloatFormat, not (6, 18)")
     assert rejection(lambda: FixedToFloat(16, FloatFormat())) == (
         TypeError, "fixed must be a FixedFormat, not 16")
+    assert rejection(lambda: FixedToFloat(FixedFormat(4, 4), FloatFormat(), "serial")) == (
+        ValueError, "architecture must be one of 'parallel', 'iterative', not 'serial'")
     assert rejection(lambda: FloatToFixed("float", FixedFormat(2, 14))) == (
         TypeError, "fmt must be a FloatFormat, not 'float'")
