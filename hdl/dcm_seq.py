@@ -24,7 +24,7 @@ first row and, when a row is done, rotates the rows up and puts the new row last
 operand needs a row multiplexer. 85 cycles per update.
 
 ``architecture="minimal"`` trades time for area: one float multiplier, the iterative
-(bit-serial) float adder, the iterative fixed-to-float converter, and the matrix, the increments and three temporaries in a 16-word
+(bit-serial) float adder, the iterative converters, and the matrix, the increments and three temporaries in a 16-word
 register file in distributed RAM, run by a 52-instruction program (:func:`minimal_program`).
 It uses the structure of ``I + Theta x``: the ones need no product (``x * 1 = x`` exactly) and
 the negated angles become subtractions (``x * -y = -(x * y)`` exactly, and ``+`` commutes),
@@ -240,6 +240,7 @@ class DCMEngine(wiring.Component):
             # Here for their latency bounds.
             self._add = FloatAdd(fmt, "iterative")
             self._cvt = FixedToFloat(rate_fixed, fmt, "iterative")
+            self._to_fixed = FloatToFixed(fmt, angle, "iterative")
         super().__init__(members)
 
     @property
@@ -267,7 +268,8 @@ class DCMEngine(wiring.Component):
             return 1 + 5 + 2 + 9 * 8 + 4 + 1
         ops = [op for op, *_ in minimal_program(bool(self._renormalize))]
         slow = {Op.ADD: self._add.latency, Op.SUB: self._add.latency,
-                Op.CVT_DT: self._cvt.latency, Op.CVT_RATE: self._cvt.latency}
+                Op.CVT_DT: self._cvt.latency, Op.CVT_RATE: self._cvt.latency,
+                Op.ANGLE: self._to_fixed.latency}
         # Every instruction: its issue cycle and its unit (one cycle but for the slow ones).
         return 1 + sum(1 + slow.get(op, 1) for op in ops) + 1
 
@@ -483,7 +485,7 @@ class DCMEngine(wiring.Component):
         m.submodules.cvt = cvt = self._cvt
         m.submodules.mul = mul = FloatMul(fmt)
         m.submodules.add = add = self._add
-        m.submodules.to_fixed = to_fixed = FloatToFixed(fmt, self._angle)
+        m.submodules.to_fixed = to_fixed = self._to_fixed
 
         pc = Signal(range(len(words)))
         ins = fetch.data

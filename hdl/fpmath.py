@@ -589,7 +589,11 @@ class FloatToFixed(wiring.Component):
     """Converter from float to signed fixed point, rounding by ``fmt.rounding``, saturating.
 
     A magnitude beyond the fixed range gives the most positive or most negative word and
-    raises ``saturated`` with the result; latency 1.
+    raises ``saturated`` with the result. ``architecture="parallel"`` aligns the mantissa with
+    a barrel shifter: latency 1, one conversion per cycle. ``"iterative"`` (minimal area)
+    shifts it one place per cycle: latency ``shift + 2``, where ``shift``, the alignment,
+    is ``exp - bias + fixed.frac_bits + 2`` clamped to ``0 .. fixed.width + 1``; at most
+    ``fixed.width + 3`` (:attr:`latency`). Both round alike.
 
     Parameters
     ----------
@@ -597,20 +601,24 @@ class FloatToFixed(wiring.Component):
         Format of the input.
     fixed : FixedFormat
         Format of the result.
+    architecture : str
+        ``"parallel"`` or ``"iterative"``.
 
     Members
     -------
     i : ``In(stream.Signature(fmt.layout))``
     o : ``Out(stream.Signature(StructLayout({"value": signed(fixed.width), "saturated": 1})))``
     """
-    latency = 1
-    pipelined = True
-
-    def __init__(self, fmt, fixed):
+    def __init__(self, fmt, fixed, architecture="parallel"):
         check_float_format(fmt)
         check_fixed_format(fixed)
+        if architecture not in CONVERTER_ARCHITECTURES:
+            raise ValueError(f"architecture must be one of "
+                             f"{', '.join(map(repr, CONVERTER_ARCHITECTURES))}, "
+                             f"not {architecture!r}")
         self._fmt = fmt
         self._fixed = fixed
+        self._architecture = architecture
         super().__init__({
             "i": In(stream.Signature(fmt.layout)),
             "o": Out(stream.Signature(data.StructLayout({
@@ -625,11 +633,22 @@ class FloatToFixed(wiring.Component):
     def fmt(self):
         return self._fmt
 
+    @property
+    def architecture(self):
+        return self._architecture
+
+    @property
+    def latency(self):
+        return 1 if self._architecture == "parallel" else self._fixed.width + 3
+
+    @property
+    def pipelined(self):
+        return self._architecture == "parallel"
+
     def elaborate(self, platform):
         m = Module()
         fmt, fixed = self._fmt, self._fixed
         p, n = fmt.man_bits, fixed.width
-        advance = stall_pipeline(m, self.i, self.o, latency=1)
         sign, exp, mant = _unpack(self.i.payload)
         # value * 2**frac_bits = mant * 2**s with s = exp - bias - (p-1) + frac_bits. The
         # product mant << (s + p + 1) holds the integer part above p + 1 fraction places;
@@ -639,21 +658,48 @@ class FloatToFixed(wiring.Component):
         too_big = amount > n + 1
         shift = Mux(amount < 0, 0, Mux(too_big, n + 1, amount[:bits_for(n + 1)]))
         wide = Signal(p + 2 + n)
-        m.d.comb += wide.eq(mant << shift)
-        q = wide[p + 1:]                 # n + 1 bits of integer magnitude
-        guard, sticky = wide[p], _any(wide[:p])
-        if fmt.rounding == "nearest_even":
-            inc = guard & (sticky | q[0])
-        else:
-            inc = Const(0)
-        q_r = Signal(n + 2)
-        m.d.comb += q_r.eq(q + inc)
-        limit = Mux(sign, 1 << (n - 1), (1 << (n - 1)) - 1)
-        saturated = too_big | (q_r > limit)
-        mag = Mux(saturated, limit, q_r)
-        with m.If(advance):
-            m.d.sync += [
-                self.o.payload.value.eq(Mux(sign, -mag, mag)),
-                self.o.payload.saturated.eq(saturated),
-            ]
+        result = Signal(self.o.payload.shape())
+        out_sign, out_big = Signal(), Signal()
+
+        def round_saturate(sign, too_big):
+            q = wide[p + 1:]                 # n + 1 bits of integer magnitude
+            guard, sticky = wide[p], _any(wide[:p])
+            if fmt.rounding == "nearest_even":
+                inc = guard & (sticky | q[0])
+            else:
+                inc = Const(0)
+            q_r = Signal(n + 2)
+            m.d.comb += q_r.eq(q + inc)
+            limit = Mux(sign, 1 << (n - 1), (1 << (n - 1)) - 1)
+            saturated = too_big | (q_r > limit)
+            mag = Mux(saturated, limit, q_r)
+            m.d.comb += [result.value.eq(Mux(sign, -mag, mag)), result.saturated.eq(saturated)]
+
+        if self._architecture == "parallel":
+            advance = stall_pipeline(m, self.i, self.o, latency=1)
+            m.d.comb += wide.eq(mant << shift)
+            round_saturate(sign, too_big)
+            with m.If(advance):
+                m.d.sync += self.o.payload.eq(result)
+            return m
+
+        # Iterative: the same alignment, one place per cycle.
+        left = Signal(range(n + 2))
+        round_saturate(out_sign, out_big)
+        with m.FSM():
+            with m.State("IDLE"):
+                m.d.comb += self.i.ready.eq(1)
+                with m.If(self.i.valid):
+                    m.d.sync += [wide.eq(mant), left.eq(shift), out_sign.eq(sign),
+                                 out_big.eq(too_big)]
+                    m.next = "SHIFT"
+            with m.State("SHIFT"):
+                with m.If(left == 0):
+                    m.next = "DONE"
+                with m.Else():
+                    m.d.sync += [wide.eq(wide << 1), left.eq(left - 1)]
+            with m.State("DONE"):
+                m.d.comb += [self.o.valid.eq(1), self.o.payload.eq(result)]
+                with m.If(self.o.ready):
+                    m.next = "IDLE"
         return m

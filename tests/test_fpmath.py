@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFloat,
-                        FloatToFixed, ADD_ARCHITECTURES)
+                        FloatToFixed, ADD_ARCHITECTURES, CONVERTER_ARCHITECTURES)
 from sim import fpmodel
 from components import rejection
 from streams import run_stream
@@ -167,7 +167,8 @@ def test_iterative_fixed_to_float_matches_model(fmt, fixed):
 
 
 @pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
-def test_float_to_fixed_matches_model(fmt, fixed):
+@pytest.mark.parametrize("arch", CONVERTER_ARCHITECTURES)
+def test_float_to_fixed_matches_model(fmt, fixed, arch):
     rng = np.random.default_rng(fixed.width + 1)
     corners = [w for c in corner_pairs(fmt) for w in c[1:]]
     # Words around the fixed range and its resolution, where saturation and rounding act.
@@ -177,8 +178,10 @@ def test_float_to_fixed_matches_model(fmt, fixed):
             for e in exps]
     uniform = rng.integers(0, 1 << fmt.width, N_RANDOM // 2).tolist()
     words = np.array(corners + near + uniform, np.uint64)
-    dut = FloatToFixed(fmt, fixed)
-    run = run_stream(dut, [int(w) for w in words])
+    if arch == "iterative":
+        words = words[::4]                          # pysim time: one shift per cycle
+    dut = FloatToFixed(fmt, fixed, arch)
+    run = run_stream(dut, [int(w) for w in words], ready_prob=0.7 if arch == "iterative" else 1)
     values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
     want = [(int(v) & ((1 << fixed.width) - 1)) | int(s) << fixed.width
             for v, s in zip(values, saturated)]
@@ -186,7 +189,14 @@ def test_float_to_fixed_matches_model(fmt, fixed):
     assert count == 0, f"{count} mismatches, first: {first}"
     # Saturation must have been exercised wherever the float range exceeds the fixed one.
     assert saturated.any() == (fmt.max_value > fixed.max_int / 2 ** fixed.frac_bits)
-    assert set(run.latencies) == {dut.latency} == {1}
+    if arch == "parallel":
+        assert set(run.latencies) == {dut.latency} == {1}
+    else:
+        # The alignment from the exponent field alone, one place per cycle, plus 2.
+        exp = (words.astype(np.int64) >> fmt.frac_bits) & fmt.max_exp
+        shift = np.clip(exp - fmt.bias + fixed.frac_bits + 2, 0, fixed.width + 1)
+        assert run.latencies == (shift + 2).tolist()
+        assert max(run.latencies) <= dut.latency == fixed.width + 3
 
 
 def test_parameter_errors():
@@ -198,5 +208,7 @@ def test_parameter_errors():
         TypeError, "fixed must be a FixedFormat, not 16")
     assert rejection(lambda: FixedToFloat(FixedFormat(4, 4), FloatFormat(), "serial")) == (
         ValueError, "architecture must be one of 'parallel', 'iterative', not 'serial'")
+    assert rejection(lambda: FloatToFixed(FloatFormat(), FixedFormat(2, 14), "fast")) == (
+        ValueError, "architecture must be one of 'parallel', 'iterative', not 'fast'")
     assert rejection(lambda: FloatToFixed("float", FixedFormat(2, 14))) == (
         TypeError, "fmt must be a FloatFormat, not 'float'")
