@@ -23,15 +23,15 @@ on one pipelined float adder. The matrix sits in registers; the engine always wo
 first row and, when a row is done, rotates the rows up and puts the new row last, so that no
 operand needs a row multiplexer. 85 cycles per update.
 
-``architecture="minimal"`` trades time for area: one float multiplier, the iterative
-(bit-serial) float adder, the iterative converters, and the matrix, the increments and three temporaries in a 16-word
-register file in distributed RAM, run by a 52-instruction program (:func:`minimal_program`).
-It uses the structure of ``I + Theta x``: the ones need no product (``x * 1 = x`` exactly) and
-the negated angles become subtractions (``x * -y = -(x * y)`` exactly, and ``+`` commutes),
-so an update takes 18 products and 18 sums instead of 27 and 18, with the same roundings as
-the direct form, bit for bit. Each new row is formed in temporaries and written back, the
-last element in place. Its cycles per update depend on the data (the adder's alignment and
-normalisation are bit-serial): about 1100-1300.
+``architecture="minimal"`` trades time for area: one float multiplier, the iterative float
+adder and converters, and the matrix, increments and temporaries in a 16-word register file in
+distributed RAM, run by a 52-instruction program (:func:`minimal_program`). It uses the
+structure of ``I + Theta x``: the ones need no product (``x * 1 = x`` exactly) and the
+negated angles become subtractions (``x * -y = -(x * y)`` exactly, and ``+`` commutes), so an
+update takes 18 products and 18 sums instead of 27 and 18, with the same roundings as the
+direct form, bit for bit. Each new row is formed in temporaries and written back, the last
+element in place. Its cycles per update depend on the data (the adder and converters are
+bit-serial): 1550-1690 on the Fig. 7-like profile.
 """
 
 from fractions import Fraction
