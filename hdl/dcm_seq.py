@@ -287,6 +287,19 @@ class DCMEngine(wiring.Component):
         exp = word[fmt.frac_bits:fmt.frac_bits + fmt.exp_bits]
         return Mux(exp == 0, word, word + (self._dt_offset << fmt.frac_bits))
 
+    def _output(self, m, angles, saturated, when_taken=()):
+        """The OUTPUT state: show the angles until taken, then (and ``when_taken``) go idle."""
+        m.d.comb += [
+            self.o.valid.eq(1),
+            self.o.payload.roll.eq(angles[0]),
+            self.o.payload.pitch.eq(angles[1]),
+            self.o.payload.yaw.eq(angles[2]),
+            self.o.payload.saturated.eq(saturated),
+        ]
+        with m.If(self.o.ready):
+            m.d.sync += [saturated.eq(0), *when_taken]
+            m.next = "IDLE"
+
     def elaborate(self, platform):
         if self._architecture == "minimal":
             return self._elaborate_minimal()
@@ -454,16 +467,7 @@ class DCMEngine(wiring.Component):
                     m.next = "OUTPUT"
 
             with m.State("OUTPUT"):
-                m.d.comb += [
-                    self.o.valid.eq(1),
-                    self.o.payload.roll.eq(angles[0]),
-                    self.o.payload.pitch.eq(angles[1]),
-                    self.o.payload.yaw.eq(angles[2]),
-                    self.o.payload.saturated.eq(saturated),
-                ]
-                with m.If(self.o.ready):
-                    m.d.sync += saturated.eq(0)
-                    m.next = "IDLE"
+                self._output(m, angles, saturated)
         return m
 
     def _elaborate_minimal(self):
@@ -569,18 +573,8 @@ class DCMEngine(wiring.Component):
                         m.d.sync += saturated.eq(1)
                     advance()
             with m.State("OUTPUT"):
-                m.d.comb += [
-                    self.o.valid.eq(1),
-                    self.o.payload.roll.eq(angles[0]),
-                    self.o.payload.pitch.eq(angles[1]),
-                    self.o.payload.yaw.eq(angles[2]),
-                    self.o.payload.saturated.eq(saturated),
-                ]
-                with m.If(self.o.ready):
-                    m.d.sync += saturated.eq(0)
-                    if self._renormalize:
-                        m.d.sync += count.eq(Mux(due, 0, count + 1))
-                    m.next = "IDLE"
+                self._output(m, angles, saturated,
+                             [count.eq(Mux(due, 0, count + 1))] if self._renormalize else [])
         return m
 
 
