@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from amaranth.lib import data
 
 
-__all__ = ["FloatFormat", "FixedFormat", "ROUNDING_MODES", "check_int", "check_rounding",
+__all__ = ["FloatFormat", "FixedFormat", "ROUNDING_MODES", "check_int", "check_choice",
+           "check_rounding",
            "check_float_format", "check_fixed_format"]
 
 
@@ -46,10 +47,15 @@ def check_int(name, value, lo, hi):
         raise ValueError(f"{name} must be an integer between {lo} and {hi}, not {value}")
 
 
+def check_choice(name, value, choices):
+    """Raise :exc:`ValueError` naming ``name`` unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, "
+                         f"not {value!r}")
+
+
 def check_rounding(rounding):
-    if rounding not in ROUNDING_MODES:
-        raise ValueError(
-            f"rounding must be one of {', '.join(map(repr, ROUNDING_MODES))}, not {rounding!r}")
+    check_choice("rounding", rounding, ROUNDING_MODES)
 
 
 @dataclass(frozen=True)

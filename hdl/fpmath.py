@@ -32,7 +32,7 @@ from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for
 
 from .formats import (FloatFormat, FixedFormat, ROUNDING_MODES, check_float_format,
-                      check_fixed_format)
+                      check_fixed_format, check_choice)
 from .pipeline import stall_pipeline
 
 
@@ -164,10 +164,7 @@ class FloatAdd(wiring.Component):
     """
     def __init__(self, fmt=FloatFormat(), architecture="parallel"):
         check_float_format(fmt)
-        if architecture not in ADD_ARCHITECTURES:
-            raise ValueError(
-                f"architecture must be one of {', '.join(map(repr, ADD_ARCHITECTURES))}, "
-                f"not {architecture!r}")
+        check_choice("architecture", architecture, ADD_ARCHITECTURES)
         self._fmt = fmt
         self._architecture = architecture
         super().__init__({
@@ -504,10 +501,7 @@ class FixedToFloat(wiring.Component):
     def __init__(self, fixed, fmt=FloatFormat(), architecture="parallel"):
         check_fixed_format(fixed)
         check_float_format(fmt)
-        if architecture not in CONVERTER_ARCHITECTURES:
-            raise ValueError(f"architecture must be one of "
-                             f"{', '.join(map(repr, CONVERTER_ARCHITECTURES))}, "
-                             f"not {architecture!r}")
+        check_choice("architecture", architecture, CONVERTER_ARCHITECTURES)
         self._fixed = fixed
         self._fmt = fmt
         self._architecture = architecture
@@ -612,10 +606,7 @@ class FloatToFixed(wiring.Component):
     def __init__(self, fmt, fixed, architecture="parallel"):
         check_float_format(fmt)
         check_fixed_format(fixed)
-        if architecture not in CONVERTER_ARCHITECTURES:
-            raise ValueError(f"architecture must be one of "
-                             f"{', '.join(map(repr, CONVERTER_ARCHITECTURES))}, "
-                             f"not {architecture!r}")
+        check_choice("architecture", architecture, CONVERTER_ARCHITECTURES)
         self._fmt = fmt
         self._fixed = fixed
         self._architecture = architecture
