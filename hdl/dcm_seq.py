@@ -43,7 +43,7 @@ from amaranth.lib.wiring import In, Out
 
 from .bias import BiasSummer, sample_layout, corrected_format, dt_format
 from .formats import (FloatFormat, FixedFormat, check_float_format, check_fixed_format,
-                      check_int)
+                      check_int, check_choice)
 from .fpmath import FloatAdd, FloatMul, FixedToFloat, FloatToFixed
 
 
@@ -212,9 +212,7 @@ class DCMEngine(wiring.Component):
     def __init__(self, fmt=FloatFormat(), architecture="paper", *, rate_fixed, dt_fixed,
                  angle=FixedFormat(2, 14), renormalize=0):
         check_float_format(fmt)
-        if architecture not in ARCHITECTURES:
-            raise ValueError(f"architecture must be one of {', '.join(map(repr, ARCHITECTURES))}"
-                             f", not {architecture!r}")
+        check_choice("architecture", architecture, ARCHITECTURES)
         check_int("renormalize", renormalize, 0, 1 << 16)
         if renormalize and architecture != "minimal":
             raise ValueError(f"renormalize is implemented for architecture 'minimal' only, "
@@ -441,8 +439,9 @@ class DCMEngine(wiring.Component):
                     with m.If(col == 2):
                         m.d.sync += [c[k].eq(c[k + 3]) for k in range(6)]
                         m.d.sync += [c[6].eq(new[0]), c[7].eq(new[1]), c[8].eq(value),
-                                     col.eq(0), row.eq(row + 1), issued.eq(0), taken.eq(0)]
+                                     col.eq(0), row.eq(row + 1)]
                         with m.If(row == 2):
+                            m.d.sync += [issued.eq(0), taken.eq(0)]    # for the angles
                             m.next = "EULER"
 
             # Roll C32, pitch -C31, yaw C21 through one converter.
