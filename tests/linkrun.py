@@ -76,20 +76,29 @@ def run_cycles(seconds):
     return round((Fraction(seconds) + QUIET) * CLK)
 
 
-def parser_input(emulator):
-    """The bytes the parser must have received: those of the packets sent while the gateware
-    streamed, i.e. after each reply up to the next silence, with their framing-error flags."""
-    data, errors, streaming = bytearray(), [], False
+def streamed_packets(emulator):
+    """The packet segments the emulator sent while the gateware streamed: after each reply,
+    up to the next silence."""
+    packets, streaming = [], False
     for segment in emulator.log:
         if segment.kind == "reply":
             streaming = True
         elif segment.kind == "silence":
             streaming = False
         elif streaming:
-            for byte, frame_error in segment.wire:
-                if frame_error:
-                    errors.append(len(data))
-                data.append(byte)
+            packets.append(segment)
+    return packets
+
+
+def parser_input(emulator):
+    """The bytes the parser must have received, those of :func:`streamed_packets`, with
+    the indices of the bytes with a framing error."""
+    data, errors = bytearray(), []
+    for segment in streamed_packets(emulator):
+        for byte, frame_error in segment.wire:
+            if frame_error:
+                errors.append(len(data))
+            data.append(byte)
     return bytes(data), errors
 
 

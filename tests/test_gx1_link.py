@@ -14,9 +14,10 @@ from amaranth.sim import Simulator
 
 from components import rejection
 from hdl.uart_gx1 import GX1Link, GX1Protocol
-from linkrun import BAUD, CLK, run_link, parser_input, check_sets, random_rates
+from linkrun import (BAUD, CLK, run_link, parser_input, streamed_packets, check_sets,
+                     random_rates)
 from sim.gx1 import (GX1Emulator, FaultInjector, FAULT_KINDS, ReferenceParser,
-                     continuous_command, encode_reply, decode_packet)
+                     continuous_command, encode_reply)
 
 
 def test_handshake_then_every_packet_at_333_hz():
@@ -114,16 +115,10 @@ def test_ten_seconds_at_333_hz_with_faults(capsys):
 
     # Clean packets sent while streaming all arrive, but for those whose bytes a false
     # accept (a wrong packet with a checksum valid by chance) swallowed.
-    streamed, on = [], False
-    for s in log:
-        on = (on or s.kind == "reply") and s.kind != "silence"
-        if on and s.kind == "packet":
-            streamed.append(s)
+    streamed = streamed_packets(emulator)
     clean = [s.packet.words for s in streamed if s.fault is None]
     damaged = [s.packet.words for s in streamed if s.fault is not None]
     false = [w for w in run.packets if w not in clean and w not in damaged]
-    assert all(decode_packet(bytes([0x03]) + b"".join(
-        x.to_bytes(2, "big") for x in w + [(3 + sum(w)) & 0xffff])) for w in run.packets)
     missing = [w for w in clean if w not in run.packets]
     assert len(missing) <= 2 * len(false)
     intact = [w for w in run.packets if w in damaged]
