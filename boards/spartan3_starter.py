@@ -43,7 +43,8 @@ from amaranth.vendor import XilinxPlatform
 
 from hdl.display import Page, StatusDisplay
 from gyrostab.verilog import rtlil_to_verilog
-from hdl.top import Config, Gyrostab
+from hdl.top import Gyrostab
+from hdl.params import Config
 
 
 __all__ = ["Spartan3StarterPlatform", "Spartan3Starter1000Platform", "BoardTop", "build_ise",

@@ -129,8 +129,9 @@ def bench_allan(hours=6.7, seed=0):
     """Seconds to generate, and to analyse, a log like the paper's Fig. 3 data set (``hours``
     at 333 Hz, three axes): the Allan deviation (eq. 1) and the coefficients."""
     from sim.allan import allan_deviation, noise_coefficients
-    from sim.drift import TABLE1
-    from sim.gyronoise import COUNT, GyroNoise
+    from hdl.params import TABLE1
+    from sim.gyronoise import GyroNoise
+    from hdl.params import COUNT
     noise = GyroNoise([TABLE1[a].arw for a in "xyz"], [TABLE1[a].bi for a in "xyz"],
                       seed=seed)
     n = int(hours * 3600 * 1000 / 3)
@@ -240,13 +241,14 @@ def bench_flight(model_seconds=60.0, pysim_seconds=4.0):
 
 def _bench_top_level(duration=0.4):
     from fractions import Fraction
-    from hdl.top import Config
-    from sim.flight import Flight, Pilot, fly_top_level
+    from hdl.params import Config
+    from gyrostab.toplevel import fly_top_level
+    from sim.flight import Flight, Pilot
     config = Config(init_period=Fraction(1, 20))
     ready = float((1 << config.bias_bits) / Fraction(config.sample_rate))
     flight = Flight(duration=duration, config=config,
-                    pilot=Pilot(arm_at=ready + 0.03, throttle_ramp=0.1, throttle_delay=0.02,
-                                scale_deg=config.sticks.scale_degrees))
+                    pilot=Pilot(arm_at=ready + 0.03, config=config, throttle_ramp=0.1,
+                                throttle_delay=0.02))
     run = fly_top_level(flight)
     return {"duration": duration, "seconds": run["seconds"],
             "realtime_factor": duration / run["seconds"],

@@ -12,18 +12,16 @@ from typing import Callable, Optional
 
 from hdl.fpmath import FloatFormat, FloatAdd, FloatMul, FixedFormat, FixedToFloat, FloatToFixed
 from hdl.fixedref import FixedAdd, FixedMul
-from hdl.uart import UARTReceiver, UARTTransmitter, baud_divisor
+from hdl.uart import UARTReceiver, UARTTransmitter
+from hdl.params import baud_divisor, Config, DEFAULT_GAINS
 from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, GX1Protocol, GX1Link
-from hdl.bias import BiasSummer, bias_bits, corrected_format, dt_format
+from hdl.bias import BiasSummer
 from hdl.dcm_seq import DCMEngine
 from hdl.pwm import PWMOutputs, ReceiverCapture
 from hdl.arming import Arming
 from hdl.control import ControlLaw
-from hdl.top import Config, Gyrostab
+from hdl.top import Gyrostab
 from hdl.display import StatusDisplay
-from sim.gains import DEFAULT_GAINS
-from sim.control import stick_mapping
-from sim.drift import stick_scale
 
 
 __all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name", "Group", "GROUPS", "DEVICES"]
@@ -57,21 +55,22 @@ _RATE_FIXED = FixedFormat(16, 0)
 _ANGLE_FIXED = FixedFormat(2, 14)
 
 
-# Hardware Implementation: "a system clock operating at 50 MHz"; 115200 baud carries the GX1's
-# 23-byte packets at 333 Hz (76.6 kbit/s).
-_CLK_FREQ, _BAUD = 50e6, 115200
+# The paper's system: a 50 MHz clock, 115200 baud, the GX1 timeout (about 16 packet periods
+# at 333 Hz), the ESC span ("a command signal resolution of 1/50,000", Control Loop) and the
+# stick scale that covers 2 sigma of eq. 13 over five minutes (Fig. 6).
+_CONFIG = Config()
+_CLK_FREQ, _BAUD = float(_CONFIG.clk_freq), _CONFIG.baud
 _DIVISOR = baud_divisor(_CLK_FREQ, _BAUD)
-_TIMEOUT_S = 0.05                       # GX1Link's default: about 16 packet periods at 333 Hz
-_SPAN = 50_000                          # Control Loop: "a command signal resolution of 1/50,000"
-# Radio Receiver Interface: the stick scale covers 2 sigma of eq. 13 over five minutes (Fig. 6).
-_STICKS = stick_mapping(_CLK_FREQ, stick_scale(300))
+_TIMEOUT_S = float(_CONFIG.gx1_timeout)
+_SPAN = _CONFIG.esc_span
+_STICKS = _CONFIG.sticks
 
 
 # Bias Compensation, eq. 10: 50 s at 333 Hz gives b_i = 15. The sensor interface's rates are
 # 21 bits with 16 fraction bits, its dt 18 bits with 10 (Table 2).
-_BIAS_BITS = bias_bits(50)
-_CORRECTED = corrected_format(21, 16, _BIAS_BITS)
-_DT = dt_format(18, 10)
+_BIAS_BITS = _CONFIG.bias_bits
+_CORRECTED = _CONFIG.rate_fixed
+_DT = _CONFIG.dt_fixed
 
 
 def _fmt_params(fmt):

@@ -159,7 +159,7 @@ def _gains(args):
 def _ise(args):
     from boards.spartan3_starter import (Spartan3StarterPlatform, Spartan3Starter1000Platform,
                                          build_ise)
-    from hdl.top import Config
+    from hdl.params import Config
     platform = {"xc3s200": Spartan3StarterPlatform,
                 "xc3s1000": Spartan3Starter1000Platform}[args.part]()
     try:
@@ -173,7 +173,8 @@ def _ise(args):
 
 
 def _fmax(args):
-    from hdl.top import Config, Gyrostab
+    from hdl.top import Gyrostab
+    from hdl.params import Config
     from .fmax import route
     for architecture in args.architecture or ["paper", "minimal"]:
         fmax, seconds, mapper = route(Gyrostab(Config(architecture=architecture)),

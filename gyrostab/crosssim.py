@@ -26,7 +26,8 @@ from amaranth.hdl import Cat
 from amaranth.sim import Simulator
 
 from .verilog import convert
-from hdl.top import Config, Gyrostab, RECEIVER_CHANNELS, status_layout
+from hdl.top import Gyrostab, status_layout
+from hdl.params import Config, RECEIVER_CHANNELS
 from sim.gx1 import GX1Emulator, FaultInjector
 
 

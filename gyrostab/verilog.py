@@ -1,5 +1,7 @@
-"""Verilog output: the converter every emitted file goes through, and the registered blocks,
-each with a header naming generator and parameters.
+"""Verilog output: the converter every emitted file goes through, and the files of the
+registered blocks (:mod:`gyrostab.blocks`), each with a header naming generator and
+parameters. This module imports nothing of the project but its version, so that the boards can
+use the converter without building the block registry.
 
 Why not ``amaranth.back.verilog.convert`` as it is: it keeps the design's processes as
 ``always @*`` blocks (Yosys ``proc -nomux``). A process that drives some bits of a signal only
@@ -18,7 +20,6 @@ from amaranth.back import rtlil
 from amaranth._toolchain.yosys import find_yosys
 
 from . import __version__
-from .blocks import BLOCKS
 
 
 __all__ = ["convert", "rtlil_to_verilog", "header", "emit_verilog"]
@@ -51,8 +52,9 @@ def header(block):
             f"// Parameters: {params}\n")
 
 
-def emit_verilog(out_dir, blocks=BLOCKS):
-    """Write ``<name>.v`` for every block into ``out_dir``; return the paths."""
+def emit_verilog(out_dir, blocks):
+    """Write ``<name>.v`` for every :class:`gyrostab.blocks.Block` of ``blocks`` into
+    ``out_dir``; return the paths."""
     os.makedirs(out_dir, exist_ok=True)
     paths = []
     for block in blocks:

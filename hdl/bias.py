@@ -5,76 +5,18 @@ per axis is its bias, formed by a sum and a shift of ``b`` places. The shift is 
 of the fixed-point position: the bias keeps all its fraction bits ("for precision, the bias
 and the corrected angular rates retain all fractional bits"), so a corrected rate is the exact
 integer ``(rate << b) - sum``, with ``b`` more fraction bits than the rate. The sum is
-:func:`sim.attitude.bias_bits`'s ``b`` wide beyond the rate, so it cannot overflow.
+:func:`hdl.params.bias_bits`'s ``b`` wide beyond the rate, so it cannot overflow.
 """
-
-import math
-from fractions import Fraction
 
 from amaranth.hdl import Module, Signal, signed
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from .formats import FixedFormat, check_int
+from .formats import check_int
 from .pipeline import saturating_increment
 
 
-__all__ = ["DEFAULT_SAMPLE_RATE", "DEFAULT_INIT_PERIOD", "bias_bits", "modified_init_period",
-           "corrected_format", "dt_format", "sample_layout", "BiasSummer"]
-
-
-#: The GX1 streams one packet per timer tick of 3 ms ("Inertial Interface"): 333 Hz.
-DEFAULT_SAMPLE_RATE = Fraction(1000, 3)
-#: Bias Compensation: the issue's default initialisation period, 50 s (the Allan-variance
-#: choice); the paper's text says "50 minute", which is ``init_period=3000``.
-DEFAULT_INIT_PERIOD = Fraction(50)
-_MAX_BIAS_BITS = 32
-
-
-def _positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float, Fraction, str)):
-        raise TypeError(f"{name} must be a number, not {value!r}")
-    value = Fraction(value)
-    if value <= 0:
-        raise ValueError(f"{name} must be positive, not {value}")
-    return value
-
-
-def bias_bits(init_period=DEFAULT_INIT_PERIOD, sample_rate=DEFAULT_SAMPLE_RATE):
-    """``b_i = ceil(log2(T_i * f))`` of eq. 10, exactly: the smallest ``b`` with
-    ``2**b >= T_i * f``.
-
-    Raises
-    ------
-    TypeError, ValueError
-        If either argument is not a positive number, or ``b_i`` exceeds 32.
-    """
-    n = _positive("init_period", init_period) * _positive("sample_rate", sample_rate)
-    b = (math.ceil(n) - 1).bit_length()
-    if b > _MAX_BIAS_BITS:
-        raise ValueError(f"init_period x sample_rate = {float(n):.6g} samples needs "
-                         f"b_i = {b} > {_MAX_BIAS_BITS} bits")
-    return b
-
-
-def modified_init_period(b, sample_rate=DEFAULT_SAMPLE_RATE):
-    """``T'_i = 2**b_i / f`` of eq. 10, in seconds (a Fraction)."""
-    return Fraction(1 << b) / _positive("sample_rate", sample_rate)
-
-
-def corrected_format(rate_width=21, rate_frac_bits=16, b=0):
-    """The fixed-point format of corrected rates: the sensor interface's rates (signed,
-    ``rate_width`` bits, ``rate_frac_bits`` fraction bits) minus a bias of the same range,
-    with the ``b`` fraction bits of the mean: one more integer bit, ``b`` more fraction bits."""
-    return FixedFormat(rate_width - rate_frac_bits + 1, rate_frac_bits + b)
-
-
-def dt_format(dt_width=18, time_scale_bits=10):
-    """dt (unsigned, ``dt_width`` bits, ``time_scale_bits`` fraction bits) as a signed
-    fixed-point format: a zero sign bit in front."""
-    return FixedFormat(dt_width - time_scale_bits + 1, time_scale_bits)
-
-
+__all__ = ["sample_layout", "BiasSummer"]
 
 
 def sample_layout(rate_width, dt_width):
@@ -89,7 +31,7 @@ class BiasSummer(wiring.Component):
     Parameters
     ----------
     b : int
-        Bias bits, 0..32 (:func:`sim.attitude.bias_bits` from the initialisation period).
+        Bias bits, 0..32 (:func:`hdl.params.bias_bits` from the initialisation period).
     rate_width : int
         Width of the signed rates from the sensor interface.
     dt_width : int

@@ -2,7 +2,7 @@
 "Radio Receiver Interface" and "Control Loop", Fig. 8).
 
 The receiver's pulse widths become commands: roll and pitch angles over +-S degrees at full
-deflection (S from the drift budget of eq. 13, :func:`sim.drift.stick_scale`), a yaw rate,
+deflection (S from the drift budget of eq. 13, :func:`hdl.params.stick_scale`), a yaw rate,
 and the throttle, which passes through to the mixer.
 
 Fig. 8 is not in the text we have; from the prose ("feedback loops ... to stabilize the
@@ -37,7 +37,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for
 
-from sim.control import ControlGains, StickMapping, STATE_BITS, command_frac_bits
+from .params import ControlGains, StickMapping, STATE_BITS, command_frac_bits
 
 
 __all__ = ["control_input_layout", "control_output_layout", "ControlLaw"]
@@ -75,9 +75,9 @@ class ControlLaw(wiring.Component):
     Parameters
     ----------
     gains : ControlGains
-        In raw units (:mod:`sim.control`).
+        In raw units (:mod:`hdl.params`; the equations in :mod:`sim.control`).
     sticks : StickMapping
-        Receiver widths to commands (:func:`sim.control.stick_mapping`).
+        Receiver widths to commands (:func:`hdl.params.stick_mapping`).
     span : int
         The ESC command range in cycles (:attr:`hdl.pwm.PWMOutputs.span_cycles`).
 

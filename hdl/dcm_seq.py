@@ -43,17 +43,15 @@ from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
-from .bias import BiasSummer, sample_layout, corrected_format, dt_format
+from .bias import BiasSummer, sample_layout
 from .formats import (FloatFormat, FixedFormat, check_float_format, check_fixed_format,
                       check_int, check_choice)
 from .fpmath import FloatAdd, FloatMul, FixedToFloat, FloatToFixed
+from .params import ARCHITECTURES, corrected_format, dt_format
 
 
-__all__ = ["ARCHITECTURES", "euler_layout", "Op", "CONSTANTS", "INSTRUCTION", "minimal_program",
+__all__ = ["euler_layout", "Op", "CONSTANTS", "INSTRUCTION", "minimal_program",
            "PAPER_RENORMALIZATION", "DCMEngine", "AttitudeCore"]
-
-
-ARCHITECTURES = ("paper", "minimal")
 
 
 def euler_layout(angle):
@@ -226,8 +224,8 @@ class DCMEngine(wiring.Component):
     architecture : str
         One of :data:`ARCHITECTURES`.
     rate_fixed, dt_fixed : FixedFormat
-        Formats of the corrected rates and of dt (:func:`hdl.bias.corrected_format`,
-        :func:`hdl.bias.dt_format`); dt is unsigned, one bit narrower than ``dt_fixed``. dt
+        Formats of the corrected rates and of dt (:func:`hdl.params.corrected_format`,
+        :func:`hdl.params.dt_format`); dt is unsigned, one bit narrower than ``dt_fixed``. dt
         goes through the rates' converter, placed below their sign bit, its exponent
         corrected after: so both must fit the float format (else ValueError).
     angle : FixedFormat
@@ -720,7 +718,7 @@ class AttitudeCore(wiring.Component):
     o : ``Out(stream.Signature(euler_layout(angle)))``
         Angles after every update (from the first sample after the initialisation).
     corrected : ``Out(ArrayLayout(signed(...), 3))``
-        The corrected rates of the update on ``o`` (:func:`hdl.bias.corrected_format`), for
+        The corrected rates of the update on ``o`` (:func:`hdl.params.corrected_format`), for
         the control law's rate feedback.
     init_done, remaining, dropped :
         As for :class:`hdl.bias.BiasSummer`.

@@ -31,19 +31,13 @@ from amaranth.utils import bits_for
 from .formats import check_int, check_clk_freq, cycles_of
 from .pipeline import saturating_increment
 
-
 __all__ = ["PWMMode", "PWMOutputs", "ReceiverCapture"]
-
 
 class PWMMode(enum.Enum, shape=2):
     """What the ESC outputs carry: the commands, or a fixed safe width."""
     RUN = 0
     DISARMED = 1
     FAILSAFE = 2
-
-
-#: The ESC pulse's range above its 1 ms minimum: 1 ms ("a pulse between 1 and 2 ms").
-ESC_SPAN = Fraction(1, 1000)
 
 
 class PWMOutputs(wiring.Component):
@@ -81,7 +75,7 @@ class PWMOutputs(wiring.Component):
         Sticky: a command above ``span_cycles`` was taken (it was limited to the span).
     """
     def __init__(self, clk_freq=50_000_000, channels=4, *, period=Fraction(1, 50),
-                 min_width=Fraction(1, 1000), span=ESC_SPAN,
+                 min_width=Fraction(1, 1000), span=Fraction(1, 1000),
                  disarmed_width=Fraction(1, 1000), failsafe_width=Fraction(1, 1000)):
         self._clk_freq = check_clk_freq(clk_freq)
         check_int("channels", channels, 1, 64)
@@ -184,7 +178,6 @@ class PWMOutputs(wiring.Component):
             # cycle on, one cycle late.
             m.d.sync += self.pwm[k].eq(fixed | (past < width))
         return m
-
 
 class ReceiverCapture(wiring.Component):
     """Servo pulse inputs from the radio receiver: widths at clock resolution, validity, loss.

@@ -14,111 +14,25 @@ control law's lead states are cleared while not armed. The attitude core, the co
 the snapshot between them are :class:`StabilisationCore`, which the closed-loop simulation
 also runs alone.
 
-:class:`Config` holds every generator parameter in one place, with the paper's defaults, and
-checks that they fit together. The board (LEDs, seven-segment display, pins) is
+:class:`hdl.params.Config` holds every generator parameter in one place, with the paper's
+defaults, and checks that they fit together. The board (LEDs, seven-segment display, pins) is
 ``boards/spartan3_starter.py``'s business.
 """
-
-from dataclasses import dataclass, field
-from fractions import Fraction
 
 from amaranth.hdl import Module, Signal, Mux, signed, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arming import Arming, ArmState, failsafe_cause_layout
-from .bias import bias_bits, corrected_format, dt_format
 from .control import (ControlLaw, RATE_BITS, STICK_BITS, control_input_layout,
                       control_output_layout)
-from .dcm_seq import AttitudeCore, ARCHITECTURES
-from .formats import FloatFormat, check_choice, check_clk_freq, cycles_of
-from .pwm import ESC_SPAN, PWMOutputs, ReceiverCapture
-from .uart import baud_divisor
-from .uart_gx1 import GX1Link, PACKET_LEN, sensor_widths
-from sim.control import ControlGains, stick_mapping
-from sim.drift import stick_scale
-from sim.gains import DEFAULT_GAINS
+from .dcm_seq import AttitudeCore
+from .params import Config, RECEIVER_CHANNELS
+from .pwm import PWMOutputs, ReceiverCapture
+from .uart_gx1 import GX1Link
 
 
-__all__ = ["Config", "status_layout", "StabilisationCore", "Gyrostab", "RECEIVER_CHANNELS"]
-
-
-#: The receiver's channels, in the order of its pins.
-RECEIVER_CHANNELS = ("roll", "pitch", "throttle", "yaw", "arm")
-
-
-@dataclass(frozen=True)
-class Config:
-    """The generator's parameters, the paper's by default.
-
-    clk_freq : Hz ("a system clock operating at 50 MHz", Hardware Implementation)
-    baud : the GX1's serial rate (115200 carries its 333 Hz packets)
-    sample_rate : Hz, the GX1's data rate (333 Hz, "Allan Variance Analysis")
-    tick_period : s, the GX1 timer tick (3 ms, "Inertial Interface"; 6.5536 ms on other
-        firmware)
-    fmt, architecture, renormalize : the DCM engine's (6-bit exponent, 18-bit mantissa)
-    init_period : s, the bias initialisation T_i (50 s, eq. 10)
-    time_scale_bits : the time scale factor's fraction bits (10, Table 2)
-    gains : the control law's (:data:`sim.gains.DEFAULT_GAINS`)
-    stick_duration : s, the flight the stick scale covers (5 minutes, Fig. 6)
-    yaw_rate : deg/s at full yaw stick
-    receiver_min, receiver_max, receiver_timeout : s, the receiver's valid pulses and loss
-    """
-    clk_freq: int = 50_000_000
-    baud: int = 115200
-    sample_rate: Fraction = Fraction(1000, 3)
-    tick_period: Fraction = Fraction(3, 1000)
-    fmt: FloatFormat = FloatFormat(6, 18)
-    architecture: str = "paper"
-    renormalize: int = 0
-    init_period: Fraction = Fraction(50)
-    time_scale_bits: int = 10
-    gains: ControlGains = field(default=DEFAULT_GAINS)
-    stick_duration: float = 300.0
-    yaw_rate: float = 90.0
-    receiver_min: Fraction = Fraction(885, 10**6)
-    receiver_max: Fraction = Fraction(2115, 10**6)
-    receiver_timeout: Fraction = Fraction(3, 10)
-
-    def __post_init__(self):
-        check_clk_freq(self.clk_freq)
-        check_choice("architecture", self.architecture, ARCHITECTURES)
-        baud_divisor(self.clk_freq, self.baud)
-        # Every data set is a 23-byte packet of ten bits a byte on the wire.
-        needed = PACKET_LEN * 10 * Fraction(self.sample_rate)
-        if needed > self.baud:
-            raise ValueError(f"baud {self.baud} cannot carry {float(self.sample_rate):g} Hz: "
-                             f"{PACKET_LEN}-byte packets need {float(needed):.0f} baud")
-
-    @property
-    def bias_bits(self):
-        return bias_bits(self.init_period, self.sample_rate)
-
-    @property
-    def sensor_widths(self):
-        """The GX1 sensor interface's rate and dt widths (:func:`hdl.uart_gx1.sensor_widths`)."""
-        return sensor_widths(tick_period=self.tick_period,
-                             time_scale_bits=self.time_scale_bits)
-
-    @property
-    def rate_fixed(self):
-        """The corrected rates' format (the sensor interface's rates with the bias summer's
-        ``b`` fraction bits)."""
-        return corrected_format(self.sensor_widths[0], 16, self.bias_bits)
-
-    @property
-    def dt_fixed(self):
-        return dt_format(self.sensor_widths[1], self.time_scale_bits)
-
-    @property
-    def esc_span(self):
-        """The motor commands' range in cycles: the ESC pulse's 1 ms above its minimum."""
-        return cycles_of("span", ESC_SPAN, self.clk_freq)
-
-    @property
-    def sticks(self):
-        return stick_mapping(self.clk_freq, stick_scale(self.stick_duration),
-                             self.yaw_rate)
+__all__ = ["status_layout", "StabilisationCore", "Gyrostab"]
 
 
 def status_layout(counter_bits=16):
@@ -230,16 +144,20 @@ class Gyrostab(wiring.Component):
         if not isinstance(config, Config):
             raise TypeError(f"config must be a Config, not {config!r}")
         self._config = c = config
-        self._link = GX1Link(c.clk_freq, c.baud, tick_period=c.tick_period,
+        self._link = GX1Link(c.clk_freq, c.baud, timeout=c.gx1_timeout,
+                             gain_scale=c.gyro_gain_scale, tick_period=c.tick_period,
                              time_scale_bits=c.time_scale_bits)
-        self._pwm = PWMOutputs(c.clk_freq, 4)
+        self._pwm = PWMOutputs(c.clk_freq, 4, period=c.esc_period, min_width=c.esc_min,
+                               span=c.esc_span_width, disarmed_width=c.esc_min,
+                               failsafe_width=c.esc_min)
         self._stabilisation = StabilisationCore(c)
         assert self._stabilisation.rates.shape() == self._link.rates.shape()
         self._receiver = ReceiverCapture(c.clk_freq, len(RECEIVER_CHANNELS),
                                          min_pulse=c.receiver_min, max_pulse=c.receiver_max,
                                          timeout=c.receiver_timeout)
         width_bits = self._receiver.width.shape().elem_shape.width
-        self._arming = Arming(c.clk_freq, width_bits=width_bits)
+        self._arming = Arming(c.clk_freq, width_bits=width_bits, sensor_grace=c.sensor_grace,
+                              throttle_low=c.throttle_low, switch_on=c.switch_on)
         super().__init__({
             "rx": In(1, init=1),
             "tx": Out(1, init=1),

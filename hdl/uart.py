@@ -3,7 +3,7 @@
 The paper's FPGA "establishes serial port communications" with the sensor ("Inertial
 Interface"); this is that port, below the GX1 protocol of :mod:`hdl.uart_gx1` (to come). Both
 directions run from one bit period of ``divisor`` clock cycles, computed and checked by
-:func:`baud_divisor` from the clock frequency and the baud rate.
+:func:`hdl.params.baud_divisor` from the clock frequency and the baud rate.
 
 * :class:`UARTReceiver` passes the pin through a two-stage synchroniser, validates the start
   bit half a bit after the falling edge (shorter low glitches are ignored), samples every bit
@@ -22,44 +22,10 @@ from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 
 from .formats import check_int
+from .params import MIN_DIVISOR
 
 
-__all__ = ["baud_divisor", "rx_layout", "UARTReceiver", "UARTTransmitter", "MIN_DIVISOR"]
-
-
-#: Smallest bit period, in clock cycles: the synchroniser delays the line by two cycles and the
-#: receiver samples half a period after the start edge, which leaves a margin only from 5 on.
-MIN_DIVISOR = 5
-#: Largest allowed mismatch between the requested baud rate and the one the divisor gives; an
-#: 8N1 frame tolerates about 5 % between both ends, so each end gets 2 %.
-BAUD_TOLERANCE = 0.02
-
-
-def baud_divisor(clk_freq, baud):
-    """Bit period in clock cycles, ``round(clk_freq / baud)``.
-
-    Raises
-    ------
-    TypeError
-        If ``clk_freq`` or ``baud`` is not a number.
-    ValueError
-        If either is not positive, if the period is shorter than :data:`MIN_DIVISOR` cycles, or
-        if the resulting baud rate is more than :data:`BAUD_TOLERANCE` off the requested one.
-    """
-    for name, value in (("clk_freq", clk_freq), ("baud", baud)):
-        if not isinstance(value, (int, float)) or isinstance(value, bool):
-            raise TypeError(f"{name} must be a number, not {value!r}")
-        if not value > 0:
-            raise ValueError(f"{name} must be positive, not {value!r}")
-    divisor = round(clk_freq / baud)
-    if divisor < MIN_DIVISOR:
-        raise ValueError(f"clk_freq / baud must be at least {MIN_DIVISOR} to sample reliably, "
-                         f"not {clk_freq:g} / {baud:g} = {clk_freq / baud:.3g}")
-    error = abs(clk_freq / divisor - baud) / baud
-    if error > BAUD_TOLERANCE:
-        raise ValueError(f"baud {baud:g} is {100 * error:.2f} % off with clk_freq {clk_freq:g} "
-                         f"(divisor {divisor}); at most {100 * BAUD_TOLERANCE:g} % is allowed")
-    return divisor
+__all__ = ["rx_layout", "UARTReceiver", "UARTTransmitter"]
 
 
 def rx_layout():
@@ -87,7 +53,7 @@ class UARTReceiver(wiring.Component):
     Parameters
     ----------
     divisor : int
-        Bit period in clock cycles (see :func:`baud_divisor`), at least :data:`MIN_DIVISOR`.
+        Bit period in clock cycles (see :func:`hdl.params.baud_divisor`), at least :data:`MIN_DIVISOR`.
 
     Members
     -------
@@ -170,7 +136,7 @@ class UARTTransmitter(wiring.Component):
     Parameters
     ----------
     divisor : int
-        Bit period in clock cycles (see :func:`baud_divisor`), at least :data:`MIN_DIVISOR`.
+        Bit period in clock cycles (see :func:`hdl.params.baud_divisor`), at least :data:`MIN_DIVISOR`.
 
     Members
     -------

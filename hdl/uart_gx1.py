@@ -30,85 +30,15 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from .formats import check_int
+from .params import (PACKET_LEN, WORDS, INSTANTANEOUS_VECTORS, DEFAULT_TICK_PERIOD,
+                     DEFAULT_GYRO_GAIN_SCALE, check_header, tick_scale, rate_scale,
+                     sensor_widths, baud_divisor)
 from .pipeline import saturating_increment
-from .uart import rx_layout, baud_divisor, UARTReceiver, UARTTransmitter
+from .uart import rx_layout, UARTReceiver, UARTTransmitter
 
 
-__all__ = ["PACKET_LEN", "WORDS", "VECTOR_COMMANDS", "INSTANTANEOUS_VECTORS", "check_header",
-           "word_layout", "GX1PacketParser", "sensor_widths", "GX1SensorInterface",
-           "DEFAULT_TICK_PERIOD", "DEFAULT_GYRO_GAIN_SCALE", "tick_scale", "rate_scale",
-           "CONTINUOUS_MODE", "CONTINUOUS_CONFIRM", "REPLY_LEN", "COMMAND_LEN", "GX1Protocol",
+__all__ = ["word_layout", "GX1PacketParser", "GX1SensorInterface", "CONTINUOUS_MODE", "CONTINUOUS_CONFIRM", "REPLY_LEN", "COMMAND_LEN", "GX1Protocol",
            "GX1Link"]
-
-
-PACKET_LEN = 23     # GX1 protocol: header, 9 vector words, timer word, checksum word
-WORDS = 10          # the words handed out: magnetometer, accelerometer, angular rate XYZ, ticks
-# GX1 protocol: 0x01 raw sensor bits, 0x02 gyro-stabilised vectors, 0x03 instantaneous vectors.
-VECTOR_COMMANDS = (0x01, 0x02, 0x03)
-INSTANTANEOUS_VECTORS = 0x03        # the paper's choice: rates not blended by the sensor
-
-
-def check_header(header):
-    """Raise :exc:`ValueError` unless ``header`` is one of :data:`VECTOR_COMMANDS`."""
-    if header not in VECTOR_COMMANDS:
-        raise ValueError("header must be one of "
-                         f"{', '.join(f'{c:#04x}' for c in VECTOR_COMMANDS)}, not {header!r}")
-
-
-# Inertial Interface: "The time scale factor, 0.003 = 3/125 x 2**-3, however, cannot be
-# implemented without introducing rounding error" (Table 2). Public drivers state 6.5536 ms
-# per tick for the standard firmware, hence a parameter.
-DEFAULT_TICK_PERIOD = Fraction(3, 1000)
-
-
-def tick_scale(bits, tick_period=DEFAULT_TICK_PERIOD):
-    """The tick period held as an integer ``q`` of ``bits`` fraction bits (seconds =
-    ``q * 2**-bits``), rounded to nearest: ``(q, value in s, relative error)``, exactly.
-
-    Raises
-    ------
-    ValueError
-        If ``bits`` is not a positive integer, ``tick_period`` is not positive, or it rounds
-        to zero.
-    """
-    if not isinstance(bits, int) or isinstance(bits, bool) or bits < 1:
-        raise ValueError(f"bits must be a positive integer, not {bits!r}")
-    period = Fraction(tick_period)
-    if period <= 0:
-        raise ValueError(f"tick_period must be positive, not {tick_period!r}")
-    q = int(period * (1 << bits) + Fraction(1, 2))     # to nearest, ties up
-    if q == 0:
-        raise ValueError(f"tick_period {tick_period} rounds to 0 with {bits} fraction bits")
-    value = Fraction(q, 1 << bits)
-    return q, value, abs(value - period) / period
-
-
-# 3DM-GX1 protocol: angular rate (rad/s) = raw x GyroGainScale / 32 768 000; with the sensor's
-# GyroGainScale of 8500 that is the paper's 17 x 2**-16 ("Inertial Interface"). Some drivers
-# use 10000, hence a parameter.
-DEFAULT_GYRO_GAIN_SCALE = 8500
-_GAIN_DIVISOR = 32_768_000
-
-
-def rate_scale(frac_bits=16, gain_scale=DEFAULT_GYRO_GAIN_SCALE):
-    """The rate gain as an integer ``g`` of ``frac_bits`` fraction bits (rad/s per count =
-    ``g * 2**-frac_bits``), rounded to nearest: ``(g, relative error)``, exactly.
-
-    Raises
-    ------
-    ValueError
-        If ``frac_bits`` is not a positive integer, ``gain_scale`` is not positive, or the
-        gain rounds to zero.
-    """
-    if not isinstance(frac_bits, int) or isinstance(frac_bits, bool) or frac_bits < 1:
-        raise ValueError(f"frac_bits must be a positive integer, not {frac_bits!r}")
-    if not isinstance(gain_scale, int) or isinstance(gain_scale, bool) or gain_scale < 1:
-        raise ValueError(f"gain_scale must be a positive integer, not {gain_scale!r}")
-    exact = Fraction(gain_scale, _GAIN_DIVISOR)
-    g = int(exact * (1 << frac_bits) + Fraction(1, 2))     # to nearest, ties up
-    if g == 0:
-        raise ValueError(f"gain_scale {gain_scale} rounds to 0 with {frac_bits} fraction bits")
-    return g, abs(Fraction(g, 1 << frac_bits) - exact) / exact
 
 
 def word_layout():
@@ -277,15 +207,6 @@ def _times(value, k):
     return total
 
 
-def sensor_widths(rate_frac_bits=16, gain_scale=DEFAULT_GYRO_GAIN_SCALE,
-                  tick_period=DEFAULT_TICK_PERIOD, time_scale_bits=10):
-    """The widths of :class:`GX1SensorInterface`'s rates (signed) and dt (unsigned): a 16-bit
-    word times its scale."""
-    rate_gain, _ = rate_scale(rate_frac_bits, gain_scale)
-    scale, _, _ = tick_scale(time_scale_bits, Fraction(tick_period))
-    return 16 + rate_gain.bit_length(), 16 + scale.bit_length()
-
-
 class GX1SensorInterface(wiring.Component):
     """The paper's generic sensor interface ("Inertial Interface"): angular rates in rad/s,
     the time since the last data set in seconds, and a flag when a new set is ready.
@@ -295,10 +216,10 @@ class GX1SensorInterface(wiring.Component):
 
     * rate = raw x ``rate_gain``, with ``rate_frac_bits`` fraction bits, where
       ``rate_gain = round(gain_scale / 32 768 000 x 2**rate_frac_bits)``: 17 at the defaults,
-      the paper's exact 17 x 2**-16 rad/s per count (:func:`sim.gx1.rate_scale`);
+      the paper's exact 17 x 2**-16 rad/s per count (:func:`hdl.params.rate_scale`);
     * dt = (ticks - previous ticks, modulo 2**16) x ``tick_scale``, with ``time_scale_bits``
       fraction bits, where ``tick_scale = round(tick_period x 2**time_scale_bits)``: the
-      rounding of the paper's Table 2 (:func:`sim.gx1.tick_scale`). The first set after reset
+      rounding of the paper's Table 2 (:func:`hdl.params.tick_scale`). The first set after reset
       has no previous one and reports dt = 0.
 
     The rates are kept in fixed point, with all their fraction bits, for the bias summer (paper,

@@ -23,8 +23,8 @@ the gateware.
 import numpy as np
 
 # Eq. 10 and the fixed-point formats are generator parameters: they live with the gateware.
-from hdl.bias import (DEFAULT_SAMPLE_RATE, DEFAULT_INIT_PERIOD, bias_bits, modified_init_period,
-                      corrected_format, dt_format)
+from hdl.params import (DEFAULT_SAMPLE_RATE, DEFAULT_INIT_PERIOD, bias_bits, modified_init_period,
+                        corrected_format, dt_format)
 from sim import fpmodel
 
 

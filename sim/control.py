@@ -15,8 +15,8 @@ alpha x 2**beta must keep accurate.
 
 and for yaw, rate feedback on the pilot's yaw-rate command, ``u_y = sat(rnd(Ky (r_c - r)))``.
 The pilot's commands come from the receiver's pulse widths ``w`` in clock cycles
-(:class:`StickMapping`): centre ``c`` = 1.5 ms, full deflection ``h`` = 0.5 ms to +-S degrees
-(roll and pitch, ``G``; S from the drift budget, :func:`sim.drift.stick_scale`) or to +-the
+(:class:`hdl.params.StickMapping`): centre ``c`` = 1.5 ms, full deflection ``h`` = 0.5 ms to +-S degrees
+(roll and pitch, ``G``; S from the drift budget, :func:`hdl.params.stick_scale`) or to +-the
 largest yaw rate (``Gy``); the throttle is ``clamp(w, low, low + span) - low``, 1-2 ms to the
 whole ESC range.
 The mixer of the "+" configuration (x along the front arm, y along the right arm, z down)::
@@ -24,7 +24,7 @@ The mixer of the "+" configuration (x along the front arm, y along the right arm
     front = T + u_pitch + u_yaw      right = T - u_roll - u_yaw
     back  = T - u_pitch + u_yaw      left  = T + u_roll - u_yaw
 
-each ``clamp(rnd(...), 0, span)``. Every gain is ``alpha * 2**beta`` (:class:`Gain`), a ratio
+each ``clamp(rnd(...), 0, span)``. Every gain is ``alpha * 2**beta`` (:class:`hdl.params.Gain`), a ratio
 of raw fixed-point units: angles in 2**-14 rad (Q2.14), rates in 2**-12 rad/s (Q3.12), the lead
 state and the axis commands in 2**-FR PWM cycles with ``FR = 17 - bits_for(span)``, so that
 their range, +-2**17, covers a full command twice; the throttle and the motors in PWM cycles,
@@ -32,139 +32,10 @@ their range, +-2**17, covers a full command twice; the throttle and the motors i
 ``sat`` saturates to 18-bit signed; nothing wraps.
 """
 
-from dataclasses import dataclass, fields
-from fractions import Fraction
-import math
-
-from hdl.formats import check_int
+from hdl.params import ControlGains, StickMapping, STATE_BITS, command_frac_bits
 
 
-__all__ = ["ALPHA_BITS", "Gain", "ControlGains", "StickMapping", "stick_mapping",
-           "command_frac_bits", "to_gain", "ControlModel", "MOTORS"]
-
-
-#: alpha is a small integer: at most this many bits.
-ALPHA_BITS = 6
-#: Signed width of the lead state, the axis commands and every multiplier operand (one
-#: MULT18X18 takes 18 x 18 signed).
-STATE_BITS = 18
-MOTORS = ("front", "right", "back", "left")
-
-
-@dataclass(frozen=True)
-class Gain:
-    """``alpha * 2**beta``: ``alpha`` an integer of at most :data:`ALPHA_BITS` bits (0 drops
-    the term), ``beta`` any integer shift."""
-    alpha: int
-    beta: int
-
-    def __post_init__(self):
-        check_int("alpha", self.alpha, 0, (1 << ALPHA_BITS) - 1)
-        check_int("beta", self.beta, -64, 64)
-
-    @property
-    def value(self):
-        return Fraction(self.alpha) * Fraction(2) ** self.beta
-
-
-@dataclass(frozen=True)
-class ControlGains:
-    """The control law's gains, each a :class:`Gain` in raw units (module docstring):
-    ``lead_gain`` K and ``lead_zero`` Z (state per angle LSB), ``lead_pole`` P = 1 - p0 (state
-    per state), ``rate`` Kr and ``yaw`` Ky (command per rate LSB)."""
-    lead_gain: Gain
-    lead_zero: Gain
-    lead_pole: Gain
-    rate: Gain
-    yaw: Gain
-
-    def __post_init__(self):
-        for f in fields(self):
-            if not isinstance(getattr(self, f.name), Gain):
-                raise TypeError(f"{f.name} must be a Gain, not {getattr(self, f.name)!r}")
-
-    def items(self):
-        return [(f.name, getattr(self, f.name)) for f in fields(self)]
-
-
-def command_frac_bits(span):
-    """FR: the fraction bits of the lead state and the axis commands, in PWM cycles."""
-    check_int("span", span, 1, (1 << 17) - 1)
-    return STATE_BITS - 1 - span.bit_length()
-
-
-def to_gain(value, alpha_bits=ALPHA_BITS):
-    """The nearest ``alpha * 2**beta`` to a positive ``value`` with ``alpha`` of
-    ``alpha_bits`` bits (its top bit set, so the relative error is at most
-    ``2**-alpha_bits``); 0 gives Gain(0, 0)."""
-    value = Fraction(value)
-    if value < 0:
-        raise ValueError(f"value must not be negative, not {float(value)}")
-    if value == 0:
-        return Gain(0, 0)
-    beta = math.floor(math.log2(value)) - (alpha_bits - 1)
-    # log2 of a float can be off by one near powers of two; settle it exactly.
-    while value / Fraction(2) ** beta >= 1 << alpha_bits:
-        beta += 1
-    while value / Fraction(2) ** beta < 1 << (alpha_bits - 1):
-        beta -= 1
-    alpha = round(value / Fraction(2) ** beta)
-    if alpha == 1 << alpha_bits:
-        alpha, beta = alpha // 2, beta + 1
-    return Gain(alpha, beta)
-
-
-@dataclass(frozen=True)
-class StickMapping:
-    """Receiver pulse widths to the pilot's commands, in clock cycles: the sticks' ``centre``
-    and full deflection ``half``, the throttle's zero ``low``, and the gains ``angle`` (angle
-    LSB per cycle of deflection: roll and pitch) and ``yaw`` (rate LSB per cycle)."""
-    centre: int
-    half: int
-    low: int
-    angle: Gain
-    yaw: Gain
-
-    def __post_init__(self):
-        check_int("centre", self.centre, 1, (1 << 17) - 1)
-        check_int("half", self.half, 1, self.centre)
-        check_int("low", self.low, 0, (1 << 17) - 1)
-        for name in ("angle", "yaw"):
-            if not isinstance(getattr(self, name), Gain):
-                raise TypeError(f"{name} must be a Gain, not {getattr(self, name)!r}")
-        # Commands stay within +-2 rad and +-8 rad/s, the angle and rate formats' range, so
-        # that the attitude error never leaves 17 bits.
-        for name, limit in (("angle", 1 << 15), ("yaw", 1 << 15)):
-            if getattr(self, name).value * self.half >= limit:
-                raise ValueError(f"{name} gain {getattr(self, name).value} x {self.half} "
-                                 f"cycles reaches {limit} LSB: the command leaves its format")
-
-    @property
-    def scale_degrees(self):
-        """The roll and pitch command at full deflection, as realised by ``angle``."""
-        return math.degrees(float(self.angle.value) * self.half / (1 << 14))
-
-    @property
-    def yaw_rate_degrees(self):
-        """The yaw-rate command at full deflection, deg/s."""
-        return math.degrees(float(self.yaw.value) * self.half / (1 << 12))
-
-
-def stick_mapping(clk_freq, scale_degrees, yaw_rate_degrees=90.0, *, centre=Fraction(3, 2000),
-                  half=Fraction(1, 2000), low=Fraction(1, 1000)):
-    """The :class:`StickMapping` for a clock of ``clk_freq`` Hz: full deflection (``half``
-    from ``centre``) commands ``scale_degrees`` of roll and pitch (e.g.
-    :func:`sim.drift.stick_scale`) and ``yaw_rate_degrees`` per second of yaw rate; the
-    throttle is zero at ``low``. Durations in seconds."""
-    from hdl.formats import cycles_of
-    c, h, lo = (cycles_of(name, v, clk_freq) for name, v in
-                (("centre", centre), ("half", half), ("low", low)))
-    for name, v in (("scale_degrees", scale_degrees), ("yaw_rate_degrees", yaw_rate_degrees)):
-        if not isinstance(v, (int, float, Fraction)) or isinstance(v, bool) or not v > 0:
-            raise ValueError(f"{name} must be a positive number, not {v!r}")
-    angle = to_gain(Fraction(math.radians(scale_degrees)) * (1 << 14) / h)
-    yaw = to_gain(Fraction(math.radians(yaw_rate_degrees)) * (1 << 12) / h)
-    return StickMapping(centre=c, half=h, low=lo, angle=angle, yaw=yaw)
+__all__ = ["ControlModel"]
 
 
 class _Sum:

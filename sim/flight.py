@@ -32,24 +32,21 @@ from fractions import Fraction
 import numpy as np
 
 from hdl.formats import FixedFormat
-from hdl.top import Config, Gyrostab, StabilisationCore
-from hdl.uart_gx1 import rate_scale, tick_scale
+from hdl.top import StabilisationCore
+from hdl.params import Config, rate_scale, tick_scale, TABLE1, COUNT
 from sim import fastcore
 from sim.control import ControlModel
-from sim.drift import TABLE1
-from sim.gyronoise import COUNT, GyroNoise
+from sim.gyronoise import GyroNoise
 from sim.quadrotor import Quadrotor, esc_command
 from sim.vehicle import PAPER_CLASS
 
 
 __all__ = ["GX1Sensor", "Pilot", "ArmingModel", "ModelController", "PysimController",
-           "Flight", "fly", "BACKENDS", "top_level_config", "fly_top_level",
-           "check_top_level"]
+           "Flight", "fly", "BACKENDS"]
 
 
 ANGLE = FixedFormat(2, 14)      # the attitude core's angles (AttitudeCore's default)
-FRAME = 0.02                    # s, the receiver's frame and the ESC outputs' period (50 Hz)
-CENTRE, HALF, LOW = 1.5e-3, 0.5e-3, 1.0e-3          # s, the sticks' centre, travel, zero
+FRAME = 0.02                    # s, the receiver's frame (a 50 Hz R/C transmitter)
 
 
 class GX1Sensor:
@@ -59,7 +56,7 @@ class GX1Sensor:
     ----------
     samples : int
         How many data sets the flight needs (the noise is drawn for all of them at once).
-    config : hdl.top.Config
+    config : hdl.params.Config
         The sample rate, tick period and time scale bits.
     bias : (3,) rad/s
         The gyros' constant bias (the bias summer removes it).
@@ -101,22 +98,29 @@ class GX1Sensor:
 
 @dataclass
 class Pilot:
-    """What the pilot does with the sticks: arm at ``arm_at`` (s), raise the throttle to the
-    hover over ``throttle_ramp`` seconds from ``arm_at + throttle_delay``, the scenario's roll
-    and pitch
-    commands (``sticks(t) -> (roll_deg, pitch_deg, yaw_rate_deg)``), and, with ``trim``, hold
-    the vehicle level against the estimator's drift: an integral trim on the attitude the
-    pilot sees (the true one), time constant ``trim_tau``, that stops at the sticks' travel."""
+    """What the pilot does with the sticks of the system ``config``: arm at ``arm_at`` (s),
+    raise the throttle to the hover over ``throttle_ramp`` seconds from ``arm_at +
+    throttle_delay``, the scenario's roll and pitch commands (``sticks(t) -> (roll_deg,
+    pitch_deg, yaw_rate_deg)``), and, with ``trim``, hold the vehicle level against the
+    estimator's drift: an integral trim on the attitude the pilot sees (the true one), time
+    constant ``trim_tau``, that stops at the sticks' travel. Full deflection commands what
+    ``config``'s stick mapping realises."""
     arm_at: float
+    config: Config
     sticks: object = None
     trim: bool = False
     trim_tau: float = 3.0
     throttle_ramp: float = 1.0
     throttle_delay: float = 0.5
-    scale_deg: float = 12.29                # full deflection, from the controller's config
-    yaw_rate_deg: float = 90.0
     hover_command: float = PAPER_CLASS.hover_command
     trims: list = field(default_factory=lambda: [0.0, 0.0])
+
+    def __post_init__(self):
+        c = self.config
+        self.scale_deg = c.sticks.scale_degrees
+        self.yaw_rate_deg = c.sticks.yaw_rate_degrees
+        self.centre, self.half = float(c.stick_centre), float(c.stick_half)
+        self.low = float(c.throttle_zero)
 
     def widths(self, t, true_roll, true_pitch):
         """The five pulse widths (s) of the frame at ``t``."""
@@ -127,8 +131,8 @@ class Pilot:
                 self.trims[k] = max(-self.scale_deg, min(self.scale_deg, self.trims[k]))
         roll, pitch = roll + self.trims[0], pitch + self.trims[1]
         up = min(1.0, max(0.0, (t - self.arm_at - self.throttle_delay) / self.throttle_ramp))
-        throttle = LOW + up * self.hover_command * 1e-3
-        deflect = lambda value, full: CENTRE + HALF * max(-1.0, min(1.0, value / full))
+        throttle = self.low + up * self.hover_command * 1e-3
+        deflect = lambda value, full: self.centre + self.half * max(-1.0, min(1.0, value / full))
         return (deflect(roll, self.scale_deg), deflect(pitch, self.scale_deg), throttle,
                 deflect(yaw, self.yaw_rate_deg), 2.0e-3 if t >= self.arm_at else 1.0e-3)
 
@@ -141,10 +145,10 @@ class ArmingModel:
     switch off)."""
     DISARMED, ARMED, FAILSAFE = "disarmed", "armed", "failsafe"
 
-    def __init__(self, config, grace=0.05, throttle_low=1.1e-3, switch_on=1.5e-3):
+    def __init__(self, config):
         self.state, self.released, self.cause = self.DISARMED, False, None
-        self.grace, self.timeout = grace, float(config.receiver_timeout)
-        self.throttle_low, self.switch_on = throttle_low, switch_on
+        self.grace, self.timeout = float(config.sensor_grace), float(config.receiver_timeout)
+        self.throttle_low, self.switch_on = float(config.throttle_low), float(config.switch_on)
         self.last_sensor, self.last_pulse = -math.inf, -math.inf
 
     def update(self, t, init_done, widths):
@@ -297,9 +301,10 @@ class Flight:
         arming = ArmingModel(c)
         clk = c.clk_freq
         span = c.esc_span
-        widths = (CENTRE, CENTRE, LOW, CENTRE, LOW)
+        centre, low, esc_min = self.pilot.centre, self.pilot.low, float(c.esc_min)
+        widths = (centre, centre, low, centre, low)
         sticks = tuple(round(w * clk) for w in widths[:4])
-        command, esc, escs = None, [LOW] * 4, [0.0] * 4
+        command, esc, escs = None, [esc_min] * 4, [0.0] * 4
         init_done = False
         frame_next, pwm_next = 0.0, 0.0
         log = {k: [] for k in ("t", "true", "estimated", "rates", "sticks", "esc", "state",
@@ -329,9 +334,9 @@ class Flight:
                     init_done = False
             state = arming.update(t, init_done, widths)
             if t >= pwm_next:                                   # an ESC period boundary
-                pwm_next += FRAME
+                pwm_next += float(c.esc_period)
                 run = state == ArmingModel.ARMED and command is not None
-                esc = [LOW + m / clk for m in command] if run else [LOW] * 4
+                esc = [esc_min + m / clk for m in command] if run else [esc_min] * 4
                 escs = [esc_command(w) for w in esc]
             log["rates"].append(vehicle.rates)
             vehicle.advance(escs, period)
@@ -367,140 +372,3 @@ def fly(flight, backend="model"):
         except StopIteration as stop:
             log = stop.value
     return log, time.perf_counter() - start
-
-
-def top_level_config(config, clk_freq=800_000):
-    """``config`` at a reduced clock for backend 3, with the control gains designed for that
-    clock's ESC span (:func:`sim.gains.design`): the same loop in 62 times fewer cycles.
-    800 kHz is the slowest clock that makes 115 200 baud (7 cycles a bit, 0.8 % off) and
-    every duration of the receiver (885 us) a whole number of cycles."""
-    from dataclasses import replace
-    from sim.gains import design
-    reduced = replace(config, clk_freq=clk_freq)
-    return replace(reduced, gains=design(span=reduced.esc_span).gains)
-
-
-def fly_top_level(flight, clk_freq=800_000):
-    """Backend 3: the whole top level (:class:`hdl.top.Gyrostab`: UART, GX1 link, receiver
-    capture, arming, the StabilisationCore, the ESC outputs) in pysim at ``clk_freq``, with
-    the GX1 emulator on its serial pins (its rates the vehicle's, when it builds each
-    packet), the pilot's pulses on the receiver pins, and the vehicle flown by the pulse
-    widths it reads off the ESC pins (each width taking effect at its pulse's end).
-
-    Returns a dict: ``pulses`` ``[(motor, first cycle high, cycles high, armed the cycle
-    before)]``, ``datasets``
-    (the link's rates and dt, in order), ``snapshots`` (the StabilisationCore's sticks and
-    clear as it took each update), ``commands`` (``(cycle, motors)`` as each update's
-    commands came out), ``true`` (the vehicle's attitude at each packet), ``cycles``,
-    ``seconds``, ``config``. :func:`check_top_level` compares it with backend 1."""
-    from amaranth.hdl import Cat
-    from amaranth.sim import Simulator
-    from gyrostab.crosssim import play, receiver_edges
-    from sim.gx1 import GX1Emulator
-
-    c = top_level_config(flight.config, clk_freq)
-    dut = Gyrostab(c)
-    stab, link = dut.stabilisation, dut.link
-    cycles = round(flight.duration * clk_freq)
-    vehicle = Quadrotor(step=flight.vehicle_step)
-    vehicle.reset(motors=(0.0,) * 4, grounded=True)
-    escs, events = [0.0] * 4, []        # the ESC commands, and their changes to come
-    out = {"pulses": [], "datasets": [], "snapshots": [], "commands": [], "true": [],
-           "cycles": cycles, "config": c}
-
-    def advance_to(t):
-        while events and events[0][0] <= t:
-            when, motor, command = events.pop(0)
-            vehicle.advance(escs, max(0.0, when - vehicle.t))
-            escs[motor] = command
-        vehicle.advance(escs, max(0.0, t - vehicle.t))
-
-    def rates(t):
-        advance_to(t)
-        out["true"].append((t, vehicle.euler))
-        return vehicle.rates
-
-    def sticks(t):
-        if any(a <= t < b for a, b in flight.losses):
-            return None
-        return flight.pilot.widths(t, 0.0, 0.0)
-
-    emulator = GX1Emulator(clk_freq, c.baud, rate_source=rates,
-                           period=1 / Fraction(c.sample_rate), tick_period=c.tick_period)
-    emulator.stop_at(flight.duration)
-    pins = receiver_edges(clk_freq, sticks, cycles)
-
-    async def testbench(ctx):
-        flags = Cat(dut.esc, link.new, stab.core.o.valid & stab.core.o.ready, stab.o.valid,
-                    dut.status.armed)
-        rise, armed = [None] * 4, [False] * 4
-        f = 0
-        for cycle in range(cycles):
-            await ctx.tick()
-            before, f = f, ctx.get(flags)
-            if f >> 4 & 1:
-                out["datasets"].append((tuple(ctx.get(link.rates[a]) for a in range(3)),
-                                        ctx.get(link.dt)))
-            if f >> 5 & 1:
-                out["snapshots"].append((tuple(ctx.get(stab.sticks[a]) for a in range(4)),
-                                         bool(ctx.get(stab.clear))))
-            if f >> 6 & 1:
-                payload = ctx.get(stab.o.payload)
-                out["commands"].append((cycle, [int(m) for m in payload.motors]))
-            for k in range(4):
-                high = f >> k & 1
-                if high and rise[k] is None:
-                    rise[k], armed[k] = cycle, bool(before >> 7 & 1)
-                elif not high and rise[k] is not None:
-                    width = cycle - rise[k]
-                    out["pulses"].append((k, rise[k], width, armed[k]))
-                    events.append((cycle / clk_freq, k, esc_command(width / clk_freq)))
-                    rise[k] = None
-        advance_to(cycles / clk_freq)
-
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    emulator.add_to(sim, rx=dut.rx, tx=dut.tx)
-    sim.add_process(play(dut.receiver, pins))
-    sim.add_testbench(testbench)
-    start = time.perf_counter()
-    sim.run()
-    out["seconds"] = time.perf_counter() - start
-    return out
-
-
-def check_top_level(run):
-    """Backend 3 against backend 1 on the same inputs: the model of the controller fed the
-    data sets the link delivered, with the sticks and clear the StabilisationCore took,
-    must give every command the gateware gave; and every ESC pulse must be 1 ms plus the
-    last command before its period began if the system was armed as it began, else 1 ms
-    (disarmed, failsafe). Returns the number of updates and of armed pulses checked;
-    raises AssertionError on a difference."""
-    c = run["config"]
-    model = ModelController(c)
-    snapshots, commands = iter(run["snapshots"]), iter(run["commands"])
-    checked = []
-    for k, (rates, dt) in enumerate(run["datasets"]):
-        if not model.init_done:
-            model.update(rates, dt, None, True)
-            continue
-        try:
-            (sticks, clear), (cycle, gateware) = next(snapshots), next(commands)
-        except StopIteration:
-            break                       # the run ended before this update came out
-        motors, _, _ = model.update(rates, dt, sticks, clear)
-        assert motors == gateware, (f"update {k} (cycle {cycle}): model {motors}, gateware "
-                                    f"{gateware}")
-        checked.append((cycle, motors))
-    low = c.esc_span                        # 1 ms is the span at this clock
-    pulses = 0
-    for motor, rise, width, armed in run["pulses"]:
-        if not armed:                       # disarmed or failsafe: the 1 ms width
-            assert width == low, f"motor {motor}'s pulse at cycle {rise}: {width} cycles"
-            continue
-        earlier = [m for cycle, m in checked if cycle < rise - 1]
-        assert earlier and width == low + earlier[-1][motor], (
-            f"motor {motor}'s pulse at cycle {rise}: {width} cycles, not 1 ms plus "
-            f"{earlier[-1][motor] if earlier else None}")
-        pulses += 1
-    return len(checked), pulses

@@ -20,8 +20,8 @@ import json
 
 import numpy as np
 
-from sim.drift import TABLE1, sigma
-from sim.flight import CENTRE, HALF
+from sim.drift import sigma
+from hdl.params import TABLE1
 from sim.gyronoise import GyroNoise
 
 
@@ -88,7 +88,8 @@ def summarise(log, scenario):
                                          scenario["init_samples"]))[0]
     out["noise_sigma_deg"] = {"roll": float(exact[0]), "pitch": float(exact[1])}
     widths = log["sticks"]
-    deflection = (widths[armed, :2] - CENTRE) / HALF if armed.size else np.zeros((1, 2))
+    deflection = ((widths[armed, :2] - scenario["stick_centre"]) / scenario["stick_half"]
+                  if armed.size else np.zeros((1, 2)))
     scale = scenario.get("scale_deg")
     out["trim_deg"] = {"largest": float(np.abs(deflection).max() * scale) if scale else None,
                        "stick_scale": scale}

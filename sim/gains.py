@@ -24,7 +24,7 @@ the 50 Hz ESC update (half its period, a zero-order hold) and the 333 Hz samplin
 
 The lead is discretised at the sensor rate by Tustin's rule, the gains are converted to the
 raw fixed-point units of :mod:`sim.control` and rounded to alpha x 2**beta
-(:func:`sim.control.to_gain`), and the loop's crossover and phase margin are computed with the
+(:func:`hdl.params.to_gain`), and the loop's crossover and phase margin are computed with the
 exact and with the rounded gains.
 """
 
@@ -34,15 +34,14 @@ import math
 
 import numpy as np
 
-from sim.control import ControlGains, Gain, command_frac_bits, to_gain
+from hdl.params import DEFAULT_SAMPLE_RATE, ControlGains, command_frac_bits, to_gain
 from sim.vehicle import PAPER_CLASS
 
 
-__all__ = ["DesignTargets", "Design", "design", "loop_margins", "yaw_margins", "DEFAULT_GAINS",
-           "main"]
+__all__ = ["DesignTargets", "Design", "design", "loop_margins", "yaw_margins", "main"]
 
 
-SAMPLE_RATE = 1000 / 3            # Hz: the GX1's 333 Hz data sets
+SAMPLE_RATE = float(DEFAULT_SAMPLE_RATE)       # Hz: the GX1's 333 Hz data sets
 ANGLE_LSB = 2.0 ** -14            # rad: Q2.14
 RATE_LSB = 2.0 ** -12             # rad/s: Q3.12
 
@@ -166,12 +165,6 @@ def design(vehicle=PAPER_CLASS, span=50_000, targets=DesignTargets()):
         margins_rounded=loop_margins(vehicle, back["lead_gain"], back["lead_pole"],
                                      back["lead_zero"], back["rate"]),
         yaw_exact=yaw_margins(vehicle, Ky), yaw_rounded=yaw_margins(vehicle, back["yaw"]))
-
-
-#: The design's gains for the paper-class vehicle at 50 MHz (span 50 000 cycles), as
-#: ``design()`` gives them; tests/test_gains.py re-runs the design and checks them.
-DEFAULT_GAINS = ControlGains(lead_gain=Gain(33, -3), lead_zero=Gain(50, -9),
-                             lead_pole=Gain(47, -9), rate=Gain(39, -5), yaw=Gain(42, -3))
 
 
 def main(vehicle=PAPER_CLASS, span=50_000, targets=DesignTargets()):

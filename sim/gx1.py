@@ -26,15 +26,14 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 
 # Protocol constants and the conversion constants (generator parameters) live with the gateware.
-from hdl.uart_gx1 import (PACKET_LEN, VECTOR_COMMANDS, INSTANTANEOUS_VECTORS, check_header,
-                          DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale, rate_scale,
-                          CONTINUOUS_MODE, CONTINUOUS_CONFIRM)
+from hdl.uart_gx1 import CONTINUOUS_MODE, CONTINUOUS_CONFIRM
+from hdl.params import (PACKET_LEN, VECTOR_COMMANDS, INSTANTANEOUS_VECTORS, check_header,
+                        DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale, rate_scale,
+                        count_scale)
 
 
-__all__ = ["PACKET_LEN", "VECTOR_COMMANDS", "INSTANTANEOUS_VECTORS", "Packet", "checksum",
-           "encode_packet", "decode_packet", "ParserCounts", "ReferenceParser",
-           "DEFAULT_TICK_PERIOD", "tick_scale", "table2", "DEFAULT_GYRO_GAIN_SCALE",
-           "rate_scale", "continuous_command", "encode_reply", "FAULT_KINDS", "corrupt",
+__all__ = ["Packet", "checksum", "encode_packet", "decode_packet", "ParserCounts",
+           "ReferenceParser", "table2", "continuous_command", "encode_reply", "FAULT_KINDS", "corrupt",
            "FaultInjector", "Segment", "GX1Emulator"]
 
 
@@ -282,7 +281,7 @@ def _rate_counts(rates, gain_scale):
     / 32 768 000), rounded, clipped to the 16-bit word: ``(counts, clipped)``."""
     counts, clipped = [], False
     for rate in rates:
-        c = round(Fraction(rate) * 32_768_000 / gain_scale)
+        c = round(Fraction(rate) / count_scale(gain_scale))
         clipped |= not -32768 <= c <= 32767
         counts.append(min(max(c, -32768), 32767))
     return tuple(counts), clipped

@@ -25,15 +25,13 @@ import math
 import numpy as np
 from numba import njit
 
-from hdl.uart_gx1 import DEFAULT_GYRO_GAIN_SCALE, _GAIN_DIVISOR
+from hdl.params import COUNT
 from sim.allan import DEG_HR_PER_RAD_S
 
 
-__all__ = ["GyroNoise", "GM_TAUS", "COUNT"]
+__all__ = ["GyroNoise", "GM_TAUS"]
 
 
-#: rad/s per GX1 count (GX1 protocol: GyroGainScale / 32 768 000).
-COUNT = DEFAULT_GYRO_GAIN_SCALE / _GAIN_DIVISOR
 #: The Gauss-Markov correlation times, s.
 GM_TAUS = tuple(2 * 10 ** (k / 2) for k in range(7))
 _FLAT = math.sqrt(2 * math.log(2) / math.pi)        # eq. 4: flat level = B x this

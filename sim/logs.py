@@ -19,9 +19,9 @@ from fractions import Fraction
 import numpy as np
 from numba import njit
 
-from hdl.uart_gx1 import (DEFAULT_GYRO_GAIN_SCALE, DEFAULT_TICK_PERIOD, INSTANTANEOUS_VECTORS,
-                          _GAIN_DIVISOR)
-from sim.gx1 import PACKET_LEN, ParserCounts
+from hdl.params import (DEFAULT_GYRO_GAIN_SCALE, DEFAULT_TICK_PERIOD, INSTANTANEOUS_VECTORS,
+                        PACKET_LEN, count_scale)
+from sim.gx1 import ParserCounts
 
 
 __all__ = ["GyroLog", "LogError", "read_log", "parse_gx1_capture"]
@@ -181,6 +181,6 @@ def read_log(path, *, fmt=None, rate=None, columns=None, time_column=None,
         if np.any(ticks == 0):
             _fail(path, "two packets with the same timer ticks")
         period = float(np.median(ticks)) * float(Fraction(tick_period))
-        gain = gain_scale / _GAIN_DIVISOR
+        gain = float(count_scale(gain_scale))
         return GyroLog(rate_counts * gain, 1 / period, counts)
     _fail(path, f"unknown log format {fmt!r}")

@@ -33,7 +33,7 @@ import os
 import tomllib
 from fractions import Fraction
 
-from hdl.top import Config
+from hdl.params import Config
 from sim.flight import Flight, Pilot
 from sim.vehicle import PAPER_CLASS
 
@@ -161,10 +161,8 @@ def load(name, *, duration=None, architecture=None):
             out[stick.axis] += stick(t)
         return out["roll"], out["pitch"], out["yaw"]
 
-    pilot = Pilot(arm_at=s["arm_at"], sticks=commands, trim=s.get("trim", False),
-                  throttle_ramp=s.get("throttle_ramp", 1.0),
-                  scale_deg=config.sticks.scale_degrees,
-                  yaw_rate_deg=config.sticks.yaw_rate_degrees,
+    pilot = Pilot(arm_at=s["arm_at"], config=config, sticks=commands,
+                  trim=s.get("trim", False), throttle_ramp=s.get("throttle_ramp", 1.0),
                   hover_command=PAPER_CLASS.hover_command)
     flight = Flight(duration=s["duration"], config=config, pilot=pilot,
                     sensor_bias=tuple(float(b) for b in bias), noise=s.get("noise", True),
@@ -175,5 +173,6 @@ def load(name, *, duration=None, architecture=None):
     s["ready"] = t_ready
     s["init_samples"] = 1 << config.bias_bits
     s["sample_rate"] = float(config.sample_rate)
-    s["scale_deg"] = config.sticks.scale_degrees
+    s["scale_deg"] = pilot.scale_deg
+    s["stick_centre"], s["stick_half"] = pilot.centre, pilot.half
     return flight, s

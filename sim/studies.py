@@ -127,7 +127,8 @@ def drift_study(duration=300.0, *, time_scale_bits=10, horizon=600.0, k=2):
     (z) over ``horizon`` seconds with the time scale in ``time_scale_bits`` bits, and the
     stick scale that covers roll and pitch for a flight of ``duration`` seconds. Returns a
     dict: ``t``, ``sigma`` per axis (degrees, 1 sigma), ``k``, ``duration``, ``scale``."""
-    from sim.drift import TABLE1, sigma, stick_scale
+    from sim.drift import sigma
+    from hdl.params import TABLE1, stick_scale
     if not horizon > 0:
         raise ValueError(f"horizon must be positive, not {horizon!r}")
     t = np.linspace(0, horizon, 601)
@@ -184,7 +185,8 @@ def montecarlo_study(runs=37, duration=300.0, *, init_period=50, seed=0, progres
     coefficients, ``b``, and ``coefficients``."""
     from hdl.formats import FixedFormat, FloatFormat
     from sim import fastcore
-    from sim.drift import TABLE1, sigma as eq13
+    from sim.drift import sigma as eq13
+    from hdl.params import TABLE1
     from sim.gyronoise import GyroNoise
     if not isinstance(runs, int) or runs < 2:
         raise ValueError(f"runs must be an integer of at least 2, not {runs!r}")
@@ -286,7 +288,7 @@ def write_allan(curve, estimate, out_dir, *, name="allan", axes=("x", "y", "z"))
     ``(axis, A, B)``."""
     import json
     from sim.allan import DEG_HR_PER_RAD_S
-    from sim.drift import TABLE1, TABLE1_SPEC
+    from hdl.params import TABLE1, TABLE1_SPEC
     plt = _pyplot()
     os.makedirs(out_dir, exist_ok=True)
     axes = list(axes)[:curve.adev.shape[1]] + [f"axis{k}" for k in

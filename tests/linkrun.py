@@ -9,7 +9,7 @@ from fractions import Fraction
 
 from amaranth.sim import Simulator
 
-from hdl.uart_gx1 import WORDS
+from hdl.params import WORDS
 
 
 BAUD = 115200

@@ -10,8 +10,8 @@ import pytest
 
 from sim.allan import (DEG_HR_PER_RAD_S, allan_deviation, noise_coefficients,
                        percent_error)
-from sim.drift import TABLE1
-from sim.gyronoise import COUNT, GyroNoise
+from hdl.params import TABLE1, COUNT
+from sim.gyronoise import GyroNoise
 
 
 @pytest.mark.parametrize("overlapping", [False, True])

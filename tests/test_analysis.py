@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from gyrostab.cli import main
-from sim.drift import TABLE1, sigma as eq13
+from sim.drift import sigma as eq13
+from hdl.params import TABLE1, COUNT
 from sim.gx1 import FAULT_KINDS, Packet, ReferenceParser, corrupt, encode_packet
-from sim.gyronoise import COUNT, GyroNoise
+from sim.gyronoise import GyroNoise
 from sim.logs import LogError, parse_gx1_capture, read_log
 from sim.studies import montecarlo_study
 

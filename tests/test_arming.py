@@ -10,7 +10,7 @@ from amaranth.sim import Simulator
 from components import rejection
 from hdl.arming import Arming, ArmState
 from hdl.pwm import PWMMode
-from hdl.top import Config
+from hdl.params import Config
 from sim.flight import ArmingModel
 
 

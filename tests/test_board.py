@@ -8,7 +8,7 @@ from boards.spartan3_starter import (CONFIGURATION_PINS, ESC_PINS, RECEIVER_PINS
                                      Spartan3Starter1000Platform, Spartan3StarterPlatform,
                                      build_ise)
 from gyrostab.cli import main
-from hdl.top import Config
+from hdl.params import Config
 
 
 @pytest.mark.parametrize("platform, part, architecture", [

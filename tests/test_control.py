@@ -10,8 +10,8 @@ from amaranth.sim import Simulator
 
 from components import rejection
 from hdl.control import ControlLaw
-from sim.control import ControlGains, ControlModel, Gain, StickMapping, stick_mapping, to_gain
-from sim.drift import stick_scale
+from sim.control import ControlModel
+from hdl.params import ControlGains, Gain, StickMapping, stick_mapping, to_gain, stick_scale
 
 
 GAIN_SETS = {

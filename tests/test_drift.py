@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from sim.drift import TABLE1, NoiseCoefficients, sigma, stick_scale
+from sim.drift import sigma
+from hdl.params import TABLE1, NoiseCoefficients, stick_scale
 
 
 # Table 2, 10 bits: 0.003 s x 1024 = 3.072 rounds to 3, i.e. 2.9296875 ms, 2.34375 % short.

@@ -154,8 +154,8 @@ def test_core_stepper_is_run_core_one_update_at_a_time():
 def test_control_stepper_is_the_control_model():
     import random
     from sim.control import ControlModel
-    from sim.gains import DEFAULT_GAINS
-    from hdl.top import Config
+    from hdl.params import DEFAULT_GAINS
+    from hdl.params import Config
     sticks = Config().sticks
     model = ControlModel(DEFAULT_GAINS, sticks, 50_000)
     stepper = fastcore.ControlStepper(ControlModel(DEFAULT_GAINS, sticks, 50_000))

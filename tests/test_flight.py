@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 
 from components import rejection
-from hdl.top import Config
+from hdl.params import Config, COUNT
 from sim.flight import Flight, GX1Sensor, Pilot, fly
 from sim.flightlog import summarise
-from sim.gyronoise import COUNT
 from sim.scenario import load
 
 
@@ -25,8 +24,8 @@ def _common(architecture, duration, init_period):
                 else 0.0, 20.0 if t > ready + 1.0 else 0.0)
 
     return Flight(duration=duration, config=config, seed=7,
-                  pilot=Pilot(arm_at=ready + 0.05, sticks=sticks, throttle_ramp=0.3,
-                              scale_deg=config.sticks.scale_degrees))
+                  pilot=Pilot(arm_at=ready + 0.05, config=config, sticks=sticks,
+                              throttle_ramp=0.3))
 
 
 @pytest.mark.parametrize("architecture, duration, init_period", [
@@ -142,13 +141,13 @@ def test_top_level_backend_gives_the_models_pulse_widths():
     """Backend 3: the whole top level at 800 kHz (UART, receiver, arming, PWM pins), the
     vehicle flown off its ESC pins. Every update's commands equal the model's on the data
     sets and sticks the gateware took, and every pulse is 1 ms plus the model's command."""
-    from sim.flight import check_top_level, fly_top_level
+    from gyrostab.toplevel import check_top_level, fly_top_level
     config = Config(init_period=Fraction(1, 20))            # 2**5 samples, 96 ms
     ready = float((1 << config.bias_bits) / Fraction(config.sample_rate))
     flight = Flight(duration=0.4, config=config, seed=3,
-                    pilot=Pilot(arm_at=ready + 0.03, throttle_ramp=0.1, throttle_delay=0.02,
-                                sticks=lambda t: (5.0 if t > 0.3 else 0.0, 0.0, 0.0),
-                                scale_deg=config.sticks.scale_degrees))
+                    pilot=Pilot(arm_at=ready + 0.03, config=config, throttle_ramp=0.1,
+                                throttle_delay=0.02,
+                                sticks=lambda t: (5.0 if t > 0.3 else 0.0, 0.0, 0.0)))
     run = fly_top_level(flight)
     updates, pulses = check_top_level(run)
     assert updates > 80 and pulses > 30

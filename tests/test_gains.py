@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from sim import gains
-from sim.control import ALPHA_BITS
+from hdl.params import ALPHA_BITS, DEFAULT_GAINS
 from sim.vehicle import PAPER_CLASS
 
 
 def test_design_reproduces_the_default_gains():
     d = gains.design()
-    assert d.gains == gains.DEFAULT_GAINS
+    assert d.gains == DEFAULT_GAINS
 
 
 def test_design_meets_its_targets_and_rounding_costs_little():

@@ -8,8 +8,8 @@ import pytest
 
 from components import rejection
 from gyrostab import cli
-from sim.gx1 import (PACKET_LEN, Packet, ReferenceParser, checksum, decode_packet,
-                     encode_packet, table2, tick_scale)
+from sim.gx1 import Packet, ReferenceParser, checksum, decode_packet, encode_packet, table2
+from hdl.params import PACKET_LEN, tick_scale
 from vectors import random_packet
 
 

@@ -7,7 +7,8 @@ import pytest
 
 from components import rejection
 from gyrostab.verilog import convert
-from hdl.top import Config, Gyrostab, RECEIVER_CHANNELS
+from hdl.top import Gyrostab
+from hdl.params import Config, RECEIVER_CHANNELS
 
 
 @pytest.mark.parametrize("architecture", ["paper", "minimal"])

@@ -7,7 +7,8 @@ from amaranth.hdl import Module
 from amaranth.sim import Simulator
 
 from components import rejection
-from hdl.uart import UARTReceiver, UARTTransmitter, baud_divisor
+from hdl.uart import UARTReceiver, UARTTransmitter
+from hdl.params import baud_divisor
 
 
 def frame_bits(byte, stop=1):

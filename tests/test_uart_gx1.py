@@ -7,7 +7,8 @@ import pytest
 from amaranth.sim import Simulator
 
 from components import rejection
-from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, WORDS
+from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface
+from hdl.params import WORDS
 from sim.gx1 import Packet, ReferenceParser, encode_packet, corrupt
 from vectors import random_packet
 

@@ -27,7 +27,7 @@ needs_iverilog = pytest.mark.usefixtures("icarus")
 
 
 def test_every_block_converts_with_header(tmp_path):
-    paths = emit_verilog(str(tmp_path))
+    paths = emit_verilog(str(tmp_path), BLOCKS)
     assert [p.rsplit("/", 1)[1] for p in paths] == [f"{b.name}.v" for b in BLOCKS]
     for block, path in zip(BLOCKS, paths):
         with open(path) as f:
@@ -40,7 +40,7 @@ def test_every_block_converts_with_header(tmp_path):
 
 @needs_iverilog
 def test_every_block_lints_in_icarus(tmp_path):
-    for path in emit_verilog(str(tmp_path)):
+    for path in emit_verilog(str(tmp_path), BLOCKS):
         proc = subprocess.run([IVERILOG, "-g2005", "-Wall", "-o", "/dev/null", path],
                               capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
@@ -312,7 +312,7 @@ def test_icarus_control_law_matches_the_model(tmp_path):
     motors and the saturation flag, in order (the lead states carry over)."""
     from hdl.control import ControlLaw, control_input_layout, control_output_layout
     from sim.control import ControlModel
-    from sim.gains import DEFAULT_GAINS
+    from hdl.params import DEFAULT_GAINS
     from test_control import STICKS, random_inputs
 
     span = 50_000
