@@ -31,7 +31,7 @@ from hdl.params import Config, RECEIVER_CHANNELS
 from sim.gx1 import GX1Emulator, FaultInjector
 
 
-__all__ = ["Stimulus", "Trace", "receiver_edges", "record", "replay_pysim", "run_icarus",
+__all__ = ["Stimulus", "PulseReader", "Trace", "receiver_edges", "record", "replay_pysim", "run_icarus",
            "run_verilator", "SimulatorMissing", "SIMULATORS", "require", "Scenario",
            "SCENARIO", "cross_simulate", "play", "write_events", "icarus_testbench",
            "read_trace"]
@@ -90,6 +90,28 @@ class Stimulus:
         return cls(cycles, events)
 
 
+class PulseReader:
+    """Complete high pulses on ``channels`` pins, from their levels sampled at increasing
+    cycles (every cycle, or only where they change); a pulse still high at the end is not
+    complete."""
+    def __init__(self, channels):
+        self._rise = [None] * channels
+
+    def sample(self, cycle, bits, tag=None):
+        """The pins' levels ``bits`` (bit k: pin k) from ``cycle`` on; returns the pulses that
+        ended at ``cycle``, as ``(pin, first cycle high, cycles high, tag)``, with the ``tag``
+        given as the pulse rose."""
+        ended = []
+        for k, rise in enumerate(self._rise):
+            high = bits >> k & 1
+            if high and rise is None:
+                self._rise[k] = cycle, tag
+            elif not high and rise is not None:
+                ended.append((k, rise[0], cycle - rise[0], rise[1]))
+                self._rise[k] = None
+        return ended
+
+
 @dataclass
 class Trace:
     """The output pins: ``changes`` lists ``(cycle, esc, tx, status)`` (``status`` as the
@@ -100,16 +122,10 @@ class Trace:
 
     def esc_pulses(self):
         """Each ESC output's complete pulses, as ``(first cycle high, cycles high)``."""
-        pulses = [[] for _ in range(4)]
-        rise = [None] * 4
+        pulses, reader = [[] for _ in range(4)], PulseReader(4)
         for cycle, esc, _, _ in self.changes:
-            for k in range(4):
-                high = esc >> k & 1
-                if high and rise[k] is None:
-                    rise[k] = cycle
-                elif not high and rise[k] is not None:
-                    pulses[k].append((rise[k], cycle - rise[k]))
-                    rise[k] = None
+            for k, start, width, _ in reader.sample(cycle, esc):
+                pulses[k].append((start, width))
         return pulses
 
     def status(self, cycle=None):

@@ -15,7 +15,7 @@ from sim.flight import ModelController
 from sim.gains import design
 from sim.gx1 import GX1Emulator
 from sim.quadrotor import Quadrotor, esc_command
-from .crosssim import play, receiver_edges
+from .crosssim import PulseReader, play, receiver_edges
 
 
 __all__ = ["top_level_config", "fly_top_level", "check_top_level"]
@@ -78,8 +78,7 @@ def fly_top_level(flight, clk_freq=800_000):
     async def testbench(ctx):
         flags = Cat(dut.esc, link.new, stab.core.o.valid & stab.core.o.ready, stab.o.valid,
                     dut.status.armed)
-        rise, armed = [None] * 4, [False] * 4
-        f = 0
+        reader, f = PulseReader(4), 0
         for cycle in range(cycles):
             await ctx.tick()
             before, f = f, ctx.get(flags)
@@ -92,15 +91,9 @@ def fly_top_level(flight, clk_freq=800_000):
             if f >> 6 & 1:
                 payload = ctx.get(stab.o.payload)
                 out["commands"].append((cycle, [int(m) for m in payload.motors]))
-            for k in range(4):
-                high = f >> k & 1
-                if high and rise[k] is None:
-                    rise[k], armed[k] = cycle, bool(before >> 7 & 1)
-                elif not high and rise[k] is not None:
-                    width = cycle - rise[k]
-                    out["pulses"].append((k, rise[k], width, armed[k]))
-                    events.append((cycle / clk_freq, k, esc_command(width / clk_freq)))
-                    rise[k] = None
+            for k, rise, width, armed in reader.sample(cycle, f & 0xf, bool(before >> 7 & 1)):
+                out["pulses"].append((k, rise, width, armed))
+                events.append((cycle / clk_freq, k, esc_command(width / clk_freq)))
         advance_to(cycles / clk_freq)
 
     sim = Simulator(dut)

@@ -420,15 +420,12 @@ ARCHITECTURES = ("paper", "minimal")
 RECEIVER_CHANNELS = ("roll", "pitch", "throttle", "yaw", "arm")
 
 
-def _check_seconds(name, value, *, lo=0, hi=None, unit="s"):
-    """``value`` as a Fraction, which must be a number above ``lo`` (and at most ``hi``)."""
+def _check_positive(name, value, unit):
+    """Raise unless ``value`` is a positive number (of ``unit``)."""
     if isinstance(value, bool) or not isinstance(value, (Real, Fraction)):
         raise TypeError(f"{name} must be a number of {unit}, not {value!r}")
-    v = Fraction(value)
-    if not v > lo or (hi is not None and v > hi):
-        bound = f"above {lo}" + ("" if hi is None else f" and at most {hi}")
-        raise ValueError(f"{name} must be {bound} {unit}, not {value}")
-    return v
+    if not value > 0:
+        raise ValueError(f"{name} must be a positive number of {unit}, not {value}")
 
 
 @dataclass(frozen=True)
@@ -487,14 +484,13 @@ class Config:
     def __post_init__(self):
         check_clk_freq(self.clk_freq)
         baud_divisor(self.clk_freq, self.baud)
-        for name in ("sample_rate",):
-            _check_seconds(name, getattr(self, name), unit="Hz")
+        _check_positive("sample_rate", self.sample_rate, "hertz")
         for name in ("tick_period", "gx1_timeout", "init_period", "stick_duration",
                      "stick_centre", "stick_half", "throttle_zero", "receiver_min",
                      "receiver_max", "receiver_timeout", "sensor_grace", "throttle_low",
                      "switch_on", "esc_period", "esc_min", "esc_span_width"):
-            _check_seconds(name, getattr(self, name))
-        _check_seconds("yaw_rate", self.yaw_rate, unit="deg/s")
+            _check_positive(name, getattr(self, name), "seconds")
+        _check_positive("yaw_rate", self.yaw_rate, "degrees per second")
         check_int("gyro_gain_scale", self.gyro_gain_scale, 1, GAIN_DIVISOR)
         if not isinstance(self.fmt, FloatFormat):
             raise TypeError(f"fmt must be a FloatFormat, not {self.fmt!r}")

@@ -176,6 +176,21 @@ class Gyrostab(wiring.Component):
         return self._link
 
     @property
+    def arming(self):
+        """The :class:`hdl.arming.Arming` (its thresholds in cycles)."""
+        return self._arming
+
+    @property
+    def pwm(self):
+        """The :class:`hdl.pwm.PWMOutputs`."""
+        return self._pwm
+
+    @property
+    def receiver_capture(self):
+        """The :class:`hdl.pwm.ReceiverCapture`."""
+        return self._receiver
+
+    @property
     def stabilisation(self):
         """The :class:`StabilisationCore` (for simulating it alone)."""
         return self._stabilisation

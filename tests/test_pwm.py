@@ -9,6 +9,7 @@ import pytest
 from amaranth.sim import Simulator
 
 from components import rejection
+from gyrostab.crosssim import PulseReader
 from hdl.pwm import PWMMode, PWMOutputs, ReceiverCapture
 
 
@@ -29,15 +30,6 @@ def run(dut, cycles, drive, watch):
     sim.add_testbench(testbench)
     sim.run()
     return rows
-
-
-def pulses(levels):
-    """``(start, width)`` of every complete high run in a 0/1 sequence."""
-    levels = np.concatenate([[0], np.asarray(levels, int), [0]])
-    edges = np.diff(levels)
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    complete = ends < len(levels) - 2          # a run still high at the end is not counted
-    return list(zip(starts[complete].tolist(), (ends - starts)[complete].tolist()))
 
 
 # 10 kHz: a 20 ms period is 200 cycles, 1 ms 10.
@@ -83,8 +75,11 @@ def test_pwm_widths_follow_the_commands_taken_at_each_boundary():
             return [dut.failsafe_cycles] * 4
         return [lo + min(c, span) for c in command]
 
-    for ch in range(4):
-        got = pulses([(row[0] >> ch) & 1 for row in rows])
+    pulses, reader = [[] for _ in range(4)], PulseReader(4)
+    for t, row in enumerate(rows):
+        for ch, start, width, _ in reader.sample(t, row[0]):
+            pulses[ch].append((start, width))
+    for ch, got in enumerate(pulses):
         # A pulse every period, starting in its first cycle (the output register's delay).
         assert [s for s, _ in got] == [j * P for j in range(periods)]
         want = [dut.disarmed_cycles] + [expected(t)[ch] for t in boundary[:-1]]
