@@ -93,6 +93,7 @@ def bench_attitude_model(updates=2000, batch=64, seed=0):
     the numpy model for one run and for ``batch`` runs at once, and the compiled twin
     (:mod:`sim.fastcore`) for one run of ``50 * updates`` (after a first call that compiles or
     loads its cache)."""
+    from hdl.params import rate_scale
     from sim import attitude, fastcore
     fmt, angle = FloatFormat(), FixedFormat(2, 14)
     rng = np.random.default_rng(seed)
@@ -101,7 +102,7 @@ def bench_attitude_model(updates=2000, batch=64, seed=0):
     f = float(attitude.DEFAULT_SAMPLE_RATE)
 
     def samples(n, runs):
-        rates = rng.integers(-5000, 5000, ((1 << b) + n, runs, 3)) * 17
+        rates = rng.integers(-5000, 5000, ((1 << b) + n, runs, 3)) * rate_scale()[0]
         return rates, np.full((n, runs), 3)
 
     results = {}
@@ -129,9 +130,8 @@ def bench_allan(hours=6.7, seed=0):
     """Seconds to generate, and to analyse, a log like the paper's Fig. 3 data set (``hours``
     at 333 Hz, three axes): the Allan deviation (eq. 1) and the coefficients."""
     from sim.allan import allan_deviation, noise_coefficients
-    from hdl.params import TABLE1
+    from hdl.params import COUNT, TABLE1
     from sim.gyronoise import GyroNoise
-    from hdl.params import COUNT
     noise = GyroNoise([TABLE1[a].arw for a in "xyz"], [TABLE1[a].bi for a in "xyz"],
                       seed=seed)
     n = int(hours * 3600 * 1000 / 3)
@@ -156,8 +156,8 @@ def bench_montecarlo(runs=37, duration=300.0):
 
 def bench_dcm_cycles(updates=40, seed=0):
     """Cycles per update of both DCM architectures in pysim, on random data sets."""
-    from amaranth.sim import Simulator
     from hdl.dcm_seq import DCMEngine
+    from .pysim import simulate, transact
     from sim import attitude
     rng = np.random.default_rng(seed)
     rate_fixed, dt_fixed = attitude.corrected_format(21, 16, 15), attitude.dt_format(18, 10)
@@ -167,24 +167,12 @@ def bench_dcm_cycles(updates=40, seed=0):
         cycles = []
 
         async def testbench(ctx, dut=dut, cycles=cycles):
-            ctx.set(dut.o.ready, 1)
             for _ in range(updates):
-                ctx.set(dut.i.payload.rates, [int(r) << 15 for r in rng.integers(-5e4, 5e4, 3)])
-                ctx.set(dut.i.payload.dt, 3)
-                ctx.set(dut.i.valid, 1)
-                await ctx.tick().until(dut.i.ready)
-                ctx.set(dut.i.valid, 0)
-                n = 1
-                while not ctx.get(dut.o.valid):
-                    await ctx.tick()
-                    n += 1
+                rates = [int(r) << 15 for r in rng.integers(-5e4, 5e4, 3)]
+                _, n = await transact(ctx, dut.i, dut.o, {"rates": rates, "dt": 3})
                 cycles.append(n)
-                await ctx.tick()
 
-        sim = Simulator(dut)
-        sim.add_clock(1e-6)
-        sim.add_testbench(testbench)
-        sim.run()
+        simulate(dut, testbench)
         results[architecture] = {"min": min(cycles), "mean": sum(cycles) / len(cycles),
                                  "max": max(cycles), "bound": dut.latency}
     return results

@@ -14,14 +14,15 @@ import os
 import numpy as np
 
 from hdl.formats import FloatFormat
+from hdl.params import COUNT, rate_scale
 from sim import attitude, fpmodel
 
 
 __all__ = ["mantissa_study", "write_mantissa_study", "drift_study", "write_drift_study",
            "montecarlo_study", "write_montecarlo_study", "write_allan"]
 
-_GAIN = 8500 / 32_768_000           # GX1 protocol: rad/s per count (GyroGainScale 8500)
-_RATE_GAIN, _RATE_FRAC = 17, 16     # the sensor interface: counts x 17 x 2**-16 rad/s
+_RATE_FRAC = 16                     # the sensor interface: counts x 17 x 2**-16 rad/s
+_RATE_GAIN, _ = rate_scale(_RATE_FRAC)
 _TICKS, _TIME_SCALE = 3, 10         # one 3 ms tick, held as 3 x 2**-10 s (Table 2, 10 bits)
 
 
@@ -30,7 +31,7 @@ def _profile(duration):
     n = int(round(duration * f))
     t = np.arange(1, n + 1) / f
     motion = attitude.fig7_motion()
-    counts = np.clip(np.round(motion.body_rates(t) / _GAIN), -32768, 32767).astype(np.int64)
+    counts = np.clip(np.round(motion.body_rates(t) / COUNT), -32768, 32767).astype(np.int64)
     return t, motion, counts * _RATE_GAIN, np.full(n, _TICKS, np.int64)
 
 

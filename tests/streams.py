@@ -7,12 +7,12 @@ took. Random gaps on the input and back-pressure on the output exercise the hand
 are written (one per named run) into the folder named by ``GYROSTAB_VCD`` when it is set.
 """
 
-import os
 import random
 from typing import NamedTuple
 
 from amaranth.lib import data
-from amaranth.sim import Simulator
+
+from gyrostab.pysim import simulate
 
 
 def _raw(payload):
@@ -72,14 +72,5 @@ def run_stream(dut, inputs, *, sink="i", source="o", valid_prob=1.0, ready_prob=
                 cycles[0] = cycle + 1
         raise AssertionError(f"{len(outputs)} of {len(inputs)} results after {limit} cycles")
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    sim.add_testbench(testbench)
-    vcd_dir = os.environ.get("GYROSTAB_VCD")
-    if vcd_dir and vcd_name:
-        os.makedirs(vcd_dir, exist_ok=True)
-        with sim.write_vcd(os.path.join(vcd_dir, f"{vcd_name}.vcd")):
-            sim.run()
-    else:
-        sim.run()
+    simulate(dut, testbench, vcd_name=vcd_name)
     return Run(outputs, latencies, cycles[0])

@@ -5,7 +5,7 @@ the closed loop's arming model against it."""
 import random
 
 import pytest
-from amaranth.sim import Simulator
+from gyrostab.pysim import simulate
 
 from components import rejection
 from hdl.arming import Arming, ArmState
@@ -51,10 +51,7 @@ class Bench:
                                    ctx.get(dut.sensor_ok), ctx.get(dut.cause)))
                 trace.append(states)
 
-        sim = Simulator(dut)
-        sim.add_clock(1e-6)
-        sim.add_testbench(testbench)
-        sim.run()
+        simulate(dut, testbench)
         return trace
 
 
@@ -217,10 +214,7 @@ def test_the_flights_arming_model_follows_the_gateware():
             states.append(ctx.get(dut.state))
             gw_causes.append(ctx.get(dut.cause))
 
-    sim = Simulator(dut)
-    sim.add_clock(1 / CLK)
-    sim.add_testbench(testbench)
-    sim.run()
+    simulate(dut, testbench, period=1 / CLK)
 
     names = {ArmState.DISARMED: ArmingModel.DISARMED, ArmState.ARMED: ArmingModel.ARMED,
              ArmState.FAILSAFE: ArmingModel.FAILSAFE}

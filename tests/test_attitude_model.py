@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hdl.formats import FloatFormat, FixedFormat
+from kit import TICK, sensor_rates
 from sim import attitude, fpmodel
 
 
@@ -105,9 +106,8 @@ def test_paper_format_arithmetic_error_within_a_hundredth_of_a_degree():
     fmt, angle = FloatFormat(6, 18), FixedFormat(2, 14)
     f = float(attitude.DEFAULT_SAMPLE_RATE)
     t = np.arange(1, int(60 * f) + 1) / f
-    counts = np.round(attitude.fig7_motion().body_rates(t) / (8500 / 32_768_000))
-    rates = counts.astype(np.int64) * 17                 # the sensor interface, 2**-16 rad/s
-    dt = np.full(len(t), 3, np.int64)                    # 3 x 2**-10 s per tick (Table 2)
+    rates = sensor_rates(attitude.fig7_motion().body_rates(t))
+    dt = np.full(len(t), TICK, np.int64)
     rf, df = attitude.corrected_format(21, 16, 0), attitude.dt_format(18, 10)
     c = attitude.propagate(fmt, attitude.increments(fmt, rf, df, rates, dt))
     ref = attitude.reference_propagate(rates / 2**16 * (dt / 2**10)[:, None])
@@ -127,10 +127,10 @@ def test_renormalization_keeps_the_matrix_orthogonal():
     fmt = FloatFormat(6, 12)
     f = float(attitude.DEFAULT_SAMPLE_RATE)
     t = np.arange(1, int(30 * f) + 1) / f
-    rates = np.round(attitude.fig7_motion().body_rates(t) / (8500 / 32_768_000)) * 17
-    dt = np.full(len(t), 3)
+    rates = sensor_rates(attitude.fig7_motion().body_rates(t))
+    dt = np.full(len(t), TICK)
     rf, df = attitude.corrected_format(21, 16, 0), attitude.dt_format(18, 10)
-    theta = attitude.increments(fmt, rf, df, rates.astype(np.int64), dt)
+    theta = attitude.increments(fmt, rf, df, rates, dt)
 
     def worst(c):
         m = fpmodel.decode(fmt, c).reshape(-1, 3, 3)

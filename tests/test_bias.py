@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
+from gyrostab.pysim import simulate
 
 from components import rejection
 from hdl.bias import BiasSummer
@@ -33,10 +33,7 @@ def run_summer(dut, rates, dt, *, hold=()):
                     out.append(([payload.rates[a] for a in range(3)], payload.dt))
         final.update(init_done=ctx.get(dut.init_done), dropped=ctx.get(dut.dropped))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    sim.add_testbench(testbench)
-    sim.run()
+    simulate(dut, testbench)
     return out, remaining, final
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from boards.spartan3_starter import BoardTop, Spartan3StarterPlatform
 from gyrostab import crosssim
-from test_crosssim import recorded      # the same pysim run, in the same worker
+from kit import recorded             # the same pysim run, in the same worker
 
 
 SCENARIO = crosssim.SCENARIO

@@ -6,7 +6,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
+from gyrostab.pysim import simulate, transact
 
 from components import rejection
 from hdl.control import ControlLaw
@@ -54,29 +54,11 @@ def run_law(dut, inputs):
     out = []
 
     async def testbench(ctx):
-        ctx.set(dut.o.ready, 1)
         for d in inputs:
-            ctx.set(dut.i.valid, 1)
-            for name, value in d.items():
-                ctx.set(getattr(dut.i.payload, name), value)
-            cycles = 1
-            while not ctx.get(dut.i.ready):
-                await ctx.tick()
-                cycles += 1
-            await ctx.tick()
-            ctx.set(dut.i.valid, 0)
-            while not ctx.get(dut.o.valid):
-                await ctx.tick()
-                cycles += 1
-            p = dut.o.payload
-            out.append(([ctx.get(p.motors[n]) for n in range(4)], ctx.get(p.saturated),
-                        cycles))
-            await ctx.tick()
+            p, cycles = await transact(ctx, dut.i, dut.o, d)
+            out.append(([int(p.motors[n]) for n in range(4)], int(p.saturated), cycles))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    sim.add_testbench(testbench)
-    sim.run()
+    simulate(dut, testbench)
     return out
 
 

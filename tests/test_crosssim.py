@@ -8,19 +8,11 @@ import pytest
 
 from gyrostab import crosssim
 from hdl.arming import ArmState
+from kit import recorded
 
 
 SCENARIO = crosssim.SCENARIO
 CLK = SCENARIO.config().clk_freq
-_recorded = {}
-
-
-def recorded(architecture):
-    """The pysim run of ``architecture`` (once per test process)."""
-    if architecture not in _recorded:
-        stimulus, trace, _ = SCENARIO.record(architecture)
-        _recorded[architecture] = stimulus, trace
-    return _recorded[architecture]
 
 
 ARCHITECTURES = [pytest.param(a, marks=pytest.mark.xdist_group(f"crosssim-{a}"))

@@ -8,35 +8,8 @@ from amaranth.sim import Simulator
 from components import rejection
 from hdl.dcm_seq import DCMEngine, AttitudeCore
 from hdl.formats import FloatFormat, FixedFormat
+from kit import sensor_samples, model_run, RATE_WIDTH, RATE_FRAC, DT_WIDTH, TIME_SCALE
 from sim import attitude
-
-
-RATE_WIDTH, RATE_FRAC = 21, 16          # the sensor interface's rates: counts x 17, 2**-16
-DT_WIDTH, TIME_SCALE = 18, 10           # its dt: ticks x 3, 2**-10 (Table 2, 10 bits)
-GAIN = 8500 / 32_768_000                # GX1 protocol: rad/s per count
-
-
-def sensor_samples(start, n, b, bias=(0.012, -0.021, 0.004), seed=0):
-    """Sensor-interface rates and dt: ``2**b`` samples at rest (bias only), then ``n`` samples
-    of the motion from ``start`` seconds, with bias and a little noise, in counts x 17."""
-    rng = np.random.default_rng(seed)
-    f = float(attitude.DEFAULT_SAMPLE_RATE)
-    t = start + np.arange(n) / f
-    motion = attitude.fig7_motion().body_rates(t)
-    true = np.concatenate([np.zeros((1 << b, 3)), motion]) + np.asarray(bias)
-    noisy = true + rng.normal(0, 0.002, true.shape)
-    counts = np.clip(np.round(noisy / GAIN), -32768, 32767).astype(np.int64)
-    return counts * 17, np.full(len(counts), 3, np.int64)     # one 3 ms tick: 3 x 2**-10 s
-
-
-def model_run(fmt, b, rates, dt, angle, renormalize=0):
-    _, corrected = attitude.correct(rates, b)
-    dt = dt[1 << b:]
-    rf = attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b)
-    df = attitude.dt_format(DT_WIDTH, TIME_SCALE)
-    theta = attitude.increments(fmt, rf, df, corrected, dt)
-    c = attitude.propagate(fmt, theta, renormalize_every=renormalize)
-    return corrected, dt, c, attitude.euler(fmt, angle, c)
 
 
 def run_engine(dut, corrected, dt):

@@ -3,7 +3,7 @@ page, the overflow pattern, and the scan."""
 
 import math
 
-from amaranth.sim import Simulator
+from gyrostab.pysim import simulate
 
 from components import rejection
 from hdl.display import MINUS, SEGMENTS, Page, StatusDisplay, display_digits
@@ -62,10 +62,7 @@ def test_display_shows_each_page():
             await ctx.tick()
             scans.append((ctx.get(dut.anodes), ctx.get(dut.segments)))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    sim.add_testbench(testbench)
-    sim.run()
+    simulate(dut, testbench)
     assert shown == [text for _, _, text in CASES]
     assert over == "----"
     assert sorted({a for a, _ in scans}) == [1, 2, 4, 8]

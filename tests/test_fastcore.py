@@ -10,7 +10,7 @@ from hdl.formats import FloatFormat, FixedFormat
 from sim import attitude, fastcore, fpmodel
 from vectors import corner_pairs, random_pairs
 
-from test_dcm import sensor_samples, model_run, RATE_WIDTH, RATE_FRAC, DT_WIDTH, TIME_SCALE
+from kit import sensor_samples, model_run, RATE_WIDTH, RATE_FRAC, DT_WIDTH, TIME_SCALE
 
 
 FORMATS = [FloatFormat(6, 18), FloatFormat(6, 12, "truncate"), FloatFormat(4, 5),

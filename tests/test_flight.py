@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from components import rejection
-from hdl.params import Config, COUNT
+from hdl.params import Config
+from kit import GX1_COUNT, RATE_GAIN
 from sim.flight import Flight, GX1Sensor, Pilot, fly
 from sim.flightlog import summarise
 from sim.scenario import load
@@ -104,7 +105,7 @@ def test_sensor_words():
     sensor = GX1Sensor(3, config, noise=False, bias=(0.0, 0.0, 0.0))
     rates = (0.1, -0.2, 1.0)
     words, dt = sensor.sample(0, rates)
-    assert words == tuple(round(r / COUNT) * 17 for r in rates) and dt == 0
+    assert words == tuple(round(r / GX1_COUNT) * RATE_GAIN for r in rates) and dt == 0
     _, dt = sensor.sample(1, rates)
     assert dt == 3              # one 3 ms tick, held as 3 / 2**10 s (Table 2's 10 bits)
 

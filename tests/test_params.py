@@ -9,6 +9,7 @@ from components import rejection
 from hdl.formats import FloatFormat
 from hdl.params import Config, stick_scale, COUNT, count_scale, rate_scale
 from hdl.top import Gyrostab
+from kit import GX1_COUNT, RATE_GAIN, RATE_FRAC, RATE_WIDTH, DT_WIDTH
 
 
 @pytest.mark.parametrize("kwargs, error", [
@@ -75,9 +76,10 @@ def test_the_defaults_are_the_papers():
 
 def test_gx1_count_scaling():
     # GX1 protocol: rad/s = raw x GyroGainScale / 32 768 000; the paper's 17 x 2**-16.
-    assert count_scale() == Fraction(8500, 32_768_000) and COUNT == 8500 / 32_768_000
-    assert rate_scale(16) == (17, abs(Fraction(17, 2**16) - Fraction(8500, 32_768_000))
-                              / Fraction(8500, 32_768_000))
+    assert count_scale() == GX1_COUNT and COUNT == float(GX1_COUNT)
+    assert rate_scale(16) == (RATE_GAIN, abs(Fraction(RATE_GAIN, 2**RATE_FRAC) - GX1_COUNT)
+                              / GX1_COUNT)
+    assert Config().sensor_widths == (RATE_WIDTH, DT_WIDTH)
 
 
 def test_config_rejects_a_link_it_cannot_make():

@@ -6,7 +6,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
+from gyrostab.pysim import simulate
 
 from components import rejection
 from gyrostab.crosssim import PulseReader
@@ -25,10 +25,7 @@ def run(dut, cycles, drive, watch):
             await ctx.tick()
             rows.append([ctx.get(s) for s in watch])
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    sim.add_testbench(testbench)
-    sim.run()
+    simulate(dut, testbench)
     return rows
 
 

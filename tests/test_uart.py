@@ -4,7 +4,7 @@ import random
 
 import pytest
 from amaranth.hdl import Module
-from amaranth.sim import Simulator
+from gyrostab.pysim import simulate
 
 from components import rejection
 from hdl.uart import UARTReceiver, UARTTransmitter
@@ -24,16 +24,6 @@ async def drive_line(ctx, pin, levels, bit_cycles):
         ctx.set(pin, level)
         t += bit_cycles
         await ctx.tick().repeat(max(1, round(t) - round(t - bit_cycles)))
-
-
-def simulate(dut, *testbenches, background=()):
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    for tb in background:
-        sim.add_process(tb)
-    for tb in testbenches:
-        sim.add_testbench(tb)
-    sim.run()
 
 
 def collect(dut, received, overruns=None):
@@ -64,7 +54,7 @@ def test_receiver_gets_every_byte(divisor, mismatch):
             levels += frame_bits(byte)
         await drive_line(ctx, dut.rx, levels + [1, 1], divisor * (1 + mismatch))
 
-    simulate(dut, sender, background=[collect(dut, received)])
+    simulate(dut, sender, processes=[collect(dut, received)])
     assert received == [(b, 0) for b in payload]
 
 
@@ -79,7 +69,7 @@ def test_receiver_flags_framing_error_then_recovers():
         levels = [1] + frame_bits(0x5a, stop=0) + [0] * 30 + [1, 1] + frame_bits(0xc3) + [1]
         await drive_line(ctx, dut.rx, levels, divisor)
 
-    simulate(dut, sender, background=[collect(dut, received)])
+    simulate(dut, sender, processes=[collect(dut, received)])
     assert received == [(0x5a, 1), (0xc3, 0)]       # one error for the break, not a byte per bit
 
 
@@ -97,7 +87,7 @@ def test_receiver_ignores_glitches():
             await ctx.tick().repeat(3 * divisor)
         await drive_line(ctx, dut.rx, frame_bits(0x81) + [1], divisor)
 
-    simulate(dut, sender, background=[collect(dut, received)])
+    simulate(dut, sender, processes=[collect(dut, received)])
     assert received == [(0x81, 0)]
 
 
@@ -122,7 +112,7 @@ def test_receiver_overrun_drops_the_new_byte_and_pulses():
             if overrun:
                 overruns.append(1)
 
-    simulate(dut, sender, background=[watch])
+    simulate(dut, sender, processes=[watch])
     assert overruns == [1, 1]                       # 0x22 and 0x33 were lost, and counted
     assert got == [0]
 
@@ -167,7 +157,7 @@ def test_transmitter_sends_back_to_back_frames(divisor):
         async for _, _, tx in ctx.tick().sample(dut.tx):
             samples.append(tx)
 
-    simulate(dut, feeder(dut, payload), background=[probe])
+    simulate(dut, feeder(dut, payload), processes=[probe])
     frames = decode_line(samples, divisor)
     assert [b for _, b in frames] == payload
     starts = [t for t, _ in frames]
@@ -183,7 +173,7 @@ def test_loopback():
     rng = random.Random(1)
     payload = [rng.randrange(256) for _ in range(100)]
     received = []
-    simulate(m, feeder(tx, payload), background=[collect(rx, received)])
+    simulate(m, feeder(tx, payload), processes=[collect(rx, received)])
     assert received == [(b, 0) for b in payload]
 
 

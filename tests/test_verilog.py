@@ -19,7 +19,7 @@ from linkrun import BAUD, CLK, run_link, run_cycles, random_rates
 from sim import attitude, fpmodel
 from sim.gx1 import GX1Emulator, FaultInjector, FAULT_KINDS
 from vectors import corner_pairs, random_pairs, pack_operands, pack_results, model_add
-from test_dcm import sensor_samples, model_run, RATE_WIDTH, RATE_FRAC, DT_WIDTH, TIME_SCALE
+from kit import sensor_samples, model_run, RATE_WIDTH, RATE_FRAC, DT_WIDTH, TIME_SCALE
 
 
 IVERILOG = "iverilog"

@@ -1,0 +1,54 @@
+"""pysim helpers shared by the tools and the tests: one simulation set-up (a clock, the
+testbenches and processes, and a VCD when asked for) and one stream transaction.
+
+A VCD is written for every named run into the folder that ``GYROSTAB_VCD`` names, when it is
+set, so that a failing simulation can be opened in a waveform viewer.
+"""
+
+import os
+
+from amaranth.sim import Simulator
+
+
+__all__ = ["simulate", "transact"]
+
+
+def simulate(dut, *testbenches, processes=(), period=1e-6, vcd_name=None):
+    """Run ``dut`` with a clock of ``period`` seconds, the async ``testbenches`` and the
+    background ``processes``, until the testbenches return."""
+    sim = Simulator(dut)
+    sim.add_clock(period)
+    for process in processes:
+        sim.add_process(process)
+    for testbench in testbenches:
+        sim.add_testbench(testbench)
+    vcd_dir = os.environ.get("GYROSTAB_VCD")
+    if vcd_dir and vcd_name:
+        os.makedirs(vcd_dir, exist_ok=True)
+        with sim.write_vcd(os.path.join(vcd_dir, f"{vcd_name}.vcd")):
+            sim.run()
+    else:
+        sim.run()
+
+
+async def transact(ctx, sink, source, payload):
+    """One transaction: offer ``payload`` on the stream ``sink`` until it is taken, then take
+    the result from the stream ``source`` in its first valid cycle. Returns the result and
+    the cycles from the offer to that first valid cycle (the unit's latency when it was
+    ready at once)."""
+    ctx.set(source.ready, 1)
+    ctx.set(sink.payload, payload)
+    ctx.set(sink.valid, 1)
+    cycles = 0
+    while True:
+        _, _, taken = await ctx.tick().sample(sink.ready)
+        cycles += 1
+        if taken:
+            break
+    ctx.set(sink.valid, 0)
+    while not ctx.get(source.valid):
+        await ctx.tick()
+        cycles += 1
+    result = ctx.get(source.payload)
+    await ctx.tick()
+    return result, cycles
