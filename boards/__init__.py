@@ -1,1 +1,2 @@
-"""Board platforms (the Digilent Spartan-3 Starter Board arrives with the top-level issue)."""
+"""Board platforms: the Digilent Spartan-3 Starter Board (:mod:`boards.spartan3_starter`), the
+paper's board family, with its pins, status LEDs and display and its ISE project."""

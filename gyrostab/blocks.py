@@ -3,7 +3,7 @@ synthesises.
 
 Each :class:`Block` names a component factory, the parameters it was built with (written into
 the Verilog header and the report), and, where the paper gives one, the Table 3 row to set
-beside our figures and the area target of the issue that introduced the block. A later block
+beside our figures and the block's area target. A later block
 joins the report with one more entry in :data:`BLOCKS`.
 """
 
@@ -43,7 +43,7 @@ class Block:
     build: Callable[[], object]         # returns a fresh wiring.Component
     params: dict = field(default_factory=dict)
     paper: Optional[PaperRow] = None
-    target_slices: Optional[int] = None  # the issue's Yosys-estimate target, if any
+    target_slices: Optional[int] = None  # the Yosys-estimate target, if any
     target_mult18: Optional[int] = None
 
 
@@ -204,7 +204,7 @@ BLOCKS = [
 
 @dataclass(frozen=True)
 class Group:
-    """Blocks an issue's area target bounds together: the sum of their slice estimates."""
+    """Blocks an area target bounds together: the sum of their slice estimates."""
     title: str
     blocks: tuple
     target_slices: int

@@ -31,6 +31,8 @@ alpha x 2**(beta + S), with S the largest right shift among the gains, and every
 accumulator shifted right by S: the paper's "multipliers and shift operations", one of each.
 """
 
+from typing import NamedTuple, Optional
+
 from amaranth.hdl import Module, Signal, Mux, Const, Array, Cat, Value, signed, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.memory import Memory
@@ -48,6 +50,25 @@ RATE_BITS = 16          # Q3.12 rad/s
 
 
 STICK_BITS = 17        # receiver pulse widths in cycles (hdl.pwm.ReceiverCapture.width)
+
+
+class Load(NamedTuple):
+    """A program step: copy the input ``word`` into the register file (the sticks limited to
+    their range, the throttle from there to ``(w - low) 2**FR``)."""
+    word: str
+
+
+class Mac(NamedTuple):
+    """A program step: add ``source x constant`` (``-constant`` with ``negate``) to the
+    accumulator, restarted by ``first``; ``old`` marks a read of the last update's state
+    (zero after ``clear``); ``write`` names where the result goes, a word or ``motorN``
+    (None: keep accumulating)."""
+    source: str
+    constant: str
+    negate: bool = False
+    first: bool = False
+    old: bool = False
+    write: Optional[str] = None
 
 
 def control_input_layout():
@@ -156,45 +177,41 @@ class ControlLaw(wiring.Component):
                   "yaw")
 
     def _program(self):
-        """The steps: ``("load", word)`` copies an input into the register file (the sticks
-        limited to their range, the throttle from there to ``(w - low) 2**FR``);
-        ``("mac", source, constant, negate, first, old, write)``
-        adds ``source x (-)constant`` to the accumulator (restarted by ``first``); ``old``
-        marks a read of the last update's state (zero after ``clear``); ``write`` names where
-        the result goes, a word or ``motorN`` (None: keep accumulating)."""
-        program = [("load", word) for word in self._INPUTS]
+        """The steps, each a :class:`Load` or a :class:`Mac`."""
+        program = [Load(word) for word in self._INPUTS]
         # The pilot's commands: G (w - c) for the sticks.
         for word, gain in (("roll_cmd", "stick"), ("pitch_cmd", "stick"),
                            ("yaw_rate_cmd", "yaw_stick")):
-            program += [("mac", word, gain, 0, 1, 0, None),
-                        ("mac", "centre", gain, 1, 0, 0, word)]
+            program += [Mac(word, gain, first=True),
+                        Mac("centre", gain, negate=True, write=word)]
         for axis, rate in (("roll", "p"), ("pitch", "q")):
             program += [
                 # e = command - angle
-                ("mac", f"{axis}_cmd", "one", 0, 1, 0, None),
-                ("mac", axis, "one", 1, 0, 0, f"e_{axis}"),
+                Mac(f"{axis}_cmd", "one", first=True),
+                Mac(axis, "one", negate=True, write=f"e_{axis}"),
                 # de = e - e'
-                ("mac", f"e_{axis}", "one", 0, 1, 0, None),
-                ("mac", f"e_prev_{axis}", "one", 1, 0, 1, f"de_{axis}"),
+                Mac(f"e_{axis}", "one", first=True),
+                Mac(f"e_prev_{axis}", "one", negate=True, old=True, write=f"de_{axis}"),
                 # v = v' - P v' + K de + Z e'
-                ("mac", f"v_{axis}", "one", 0, 1, 1, None),
-                ("mac", f"v_{axis}", "lead_pole", 1, 0, 1, None),
-                ("mac", f"de_{axis}", "lead_gain", 0, 0, 0, None),
-                ("mac", f"e_prev_{axis}", "lead_zero", 0, 0, 1, f"v_{axis}"),
+                Mac(f"v_{axis}", "one", first=True, old=True),
+                Mac(f"v_{axis}", "lead_pole", negate=True, old=True),
+                Mac(f"de_{axis}", "lead_gain"),
+                Mac(f"e_prev_{axis}", "lead_zero", old=True, write=f"v_{axis}"),
                 # e' = e, for the next update
-                ("mac", f"e_{axis}", "one", 0, 1, 0, f"e_prev_{axis}"),
+                Mac(f"e_{axis}", "one", first=True, write=f"e_prev_{axis}"),
                 # u = v - Kr rate
-                ("mac", f"v_{axis}", "one", 0, 1, 0, None),
-                ("mac", rate, "rate", 1, 0, 0, f"u_{axis}"),
+                Mac(f"v_{axis}", "one", first=True),
+                Mac(rate, "rate", negate=True, write=f"u_{axis}"),
             ]
-        program += [("mac", "yaw_rate_cmd", "yaw", 0, 1, 0, None),
-                    ("mac", "r", "yaw", 1, 0, 0, "u_yaw")]
-        mix = [(("u_pitch", 0), ("u_yaw", 0)), (("u_roll", 1), ("u_yaw", 1)),
-               (("u_pitch", 1), ("u_yaw", 0)), (("u_roll", 0), ("u_yaw", 1))]
+        program += [Mac("yaw_rate_cmd", "yaw", first=True),
+                    Mac("r", "yaw", negate=True, write="u_yaw")]
+        # The mixer of the module docstring: throttle + (-)u_pitch or u_roll + (-)u_yaw.
+        mix = [(("u_pitch", False), ("u_yaw", False)), (("u_roll", True), ("u_yaw", True)),
+               (("u_pitch", True), ("u_yaw", False)), (("u_roll", False), ("u_yaw", True))]
         for n, ((a, na), (b, nb)) in enumerate(mix):
-            program += [("mac", "throttle", "one", 0, 1, 0, None),
-                        ("mac", a, "one", na, 0, 0, None),
-                        ("mac", b, "one", nb, 0, 0, f"motor{n}")]
+            program += [Mac("throttle", "one", first=True),
+                        Mac(a, "one", negate=na),
+                        Mac(b, "one", negate=nb, write=f"motor{n}")]
         return program
 
     def _word(self, name):
@@ -205,7 +222,8 @@ class ControlLaw(wiring.Component):
         """Cycles from the input's first cycle on ``i`` to its output on ``o``: one to see
         it, one per step (the last load takes it) and one per result written."""
         program = self._program()
-        return 1 + len(program) + sum(1 for step in program if step[0] == "mac" and step[-1])
+        return 1 + len(program) + sum(1 for step in program
+                                      if isinstance(step, Mac) and step.write)
 
     def elaborate(self, platform):
         m = Module()
@@ -219,15 +237,17 @@ class ControlLaw(wiring.Component):
         rows = []
         for n, step in enumerate(program):
             row = {"last": n == len(program) - 1}
-            if step[0] == "load":
-                row.update(load=1, word=self._word(step[1]), dst=self._word(step[1]),
-                           clamp=self._CLAMP.get(step[1], 0))
+            if isinstance(step, Load):
+                row.update(load=1, word=self._word(step.word), dst=self._word(step.word),
+                           clamp=self._CLAMP.get(step.word, 0))
             else:
-                _, source, constant, negate, first, old, write = step
-                row.update(word=self._word(source), constant=self._CONSTANTS.index(constant),
-                           negate=negate, first=first, old=old, write=write is not None)
+                write = step.write
+                row.update(word=self._word(step.source),
+                           constant=self._CONSTANTS.index(step.constant),
+                           negate=int(step.negate), first=int(step.first), old=int(step.old),
+                           write=write is not None)
                 # Every motor's sum, and no other, starts with the throttle times one.
-                row["mix"] = first and source == "throttle" and constant == "one"
+                row["mix"] = step.first and step.source == "throttle" and step.constant == "one"
                 if write and write.startswith("motor"):
                     row.update(motor=1, dst=int(write[5:]))
                 elif write:

@@ -1,6 +1,6 @@
-"""The status display: four seven-segment digits of decimal status (issue: "the seven-segment
-display shows, selected by the slide switches, the bias-initialisation countdown, roll and
-pitch in tenths of a degree, and the error counters").
+"""The status display: four seven-segment digits of decimal status. Selected by the slide
+switches, it shows the bias-initialisation countdown, roll and pitch in tenths of a degree,
+and the error counters.
 
 Ten times a second the selected value is converted, one step per cycle, and then shown until
 the next conversion; the four digits are lit one at a time, 1 ms each.

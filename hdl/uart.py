@@ -1,7 +1,7 @@
 """8N1 asynchronous serial receiver and transmitter for the 3DM-GX1's RS-232 link.
 
 The paper's FPGA "establishes serial port communications" with the sensor ("Inertial
-Interface"); this is that port, below the GX1 protocol of :mod:`hdl.uart_gx1` (to come). Both
+Interface"); this is that port, below the GX1 protocol of :mod:`hdl.uart_gx1`. Both
 directions run from one bit period of ``divisor`` clock cycles, computed and checked by
 :func:`hdl.params.baud_divisor` from the clock frequency and the baud rate.
 

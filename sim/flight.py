@@ -1,5 +1,5 @@
-"""The closed loop: a simulated flight with the controller in it (the design card's
-"co-simulation"; the paper's proof was a flight test).
+"""The closed loop: a simulated flight with the controller in it (a co-simulation; the
+paper's proof was a flight test).
 
 Per GX1 data set (333 Hz), in this order:
 

@@ -57,7 +57,7 @@ def test_white_noise_gives_its_random_walk():
 
 def test_synthetic_table1_log_gives_back_a_and_b():
     """6.7 h at 333 Hz, three axes, quantised to GX1 counts, with Table 1's coefficients and a
-    bias: A and B come back within 10 % (the issue's bound) by the extraction."""
+    bias: A and B come back within 10 % (the required bound) by the extraction."""
     axes = "xyz"
     noise = GyroNoise([TABLE1[a].arw for a in axes], [TABLE1[a].bi for a in axes],
                       bias=[0.012, -0.021, 0.004], seed=7)

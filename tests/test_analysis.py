@@ -99,7 +99,7 @@ def test_montecarlo_matches_the_simulated_sensor():
         predicted = np.array([eq13(when, TABLE1[a]) for a in "xyz"])
         assert np.allclose(result["predicted"][j], predicted, rtol=1e-3)
         assert np.all(got < predicted)
-        # The bound: within a factor of 1.5 of eq. 13. The exact prediction puts the
+        # The required bound: within a factor of 1.5 of eq. 13. The exact prediction puts the
         # ratio at 0.73-0.79 here, so 37 runs pass it on most seeds, not on all.
         assert np.all(got > predicted / 1.5)
         ratios.append(got / predicted)

@@ -101,7 +101,7 @@ def test_motion_rates_are_the_derivative_of_its_attitude():
 
 
 def test_paper_format_arithmetic_error_within_a_hundredth_of_a_degree():
-    """The issue's accuracy bound: roll and pitch of the 6/18 core against the float64 DCM of
+    """The accuracy bound: roll and pitch of the 6/18 core against the float64 DCM of
     the same inputs over the 60 s profile (arithmetic error alone)."""
     fmt, angle = FloatFormat(6, 18), FixedFormat(2, 14)
     f = float(attitude.DEFAULT_SAMPLE_RATE)

@@ -13,7 +13,7 @@ def test_longer_mantissas_err_less_until_the_algorithm_dominates(tmp_path):
     result = mantissa_study([10, 14, 18, 22], duration=6.0)     # through the roll doublet
     worst = [np.abs(result["arith"][m]).max() for m in (10, 14, 18, 22)]
     assert worst[0] > worst[1] > worst[2] > worst[3] > 0
-    assert worst[2] <= 0.01                  # 18 bits: within the 0.01 deg
+    assert worst[2] <= 0.01                  # 18 bits: within the required 0.01 deg
     # Against the true attitude, 18 and 22 bits are alike: the first-order algorithm and the
     # rounded tick period (Table 2) dominate there.
     total = {m: np.abs(result["total"][m]).max() for m in (18, 22)}
