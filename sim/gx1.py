@@ -28,7 +28,7 @@ from fractions import Fraction
 # Protocol constants and the conversion constants (generator parameters) live with the gateware.
 from hdl.uart_gx1 import CONTINUOUS_MODE, CONTINUOUS_CONFIRM
 from hdl.params import (PACKET_LEN, VECTOR_COMMANDS, INSTANTANEOUS_VECTORS, check_header,
-                        DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale, rate_scale,
+                        DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale,
                         count_scale)
 
 
