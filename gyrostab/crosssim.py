@@ -31,8 +31,8 @@ from hdl.params import Config, RECEIVER_CHANNELS
 from sim.gx1 import GX1Emulator, FaultInjector
 
 
-__all__ = ["Stimulus", "PulseReader", "Trace", "receiver_edges", "record", "replay_pysim", "run_icarus",
-           "run_verilator", "SimulatorMissing", "SIMULATORS", "require", "Scenario",
+__all__ = ["Stimulus", "PulseReader", "Trace", "receiver_edges", "record", "replay_pysim",
+           "run_icarus", "run_verilator", "SimulatorMissing", "SIMULATORS", "require", "Scenario",
            "SCENARIO", "cross_simulate", "play", "write_events", "icarus_testbench",
            "read_trace"]
 

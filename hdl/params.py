@@ -19,6 +19,7 @@ from .formats import FloatFormat, FixedFormat, check_choice, check_clk_freq, che
 __all__ = [
     # 3DM-GX1
     "PACKET_LEN", "WORDS", "VECTOR_COMMANDS", "INSTANTANEOUS_VECTORS", "check_header",
+    "CONTINUOUS_MODE", "CONTINUOUS_CONFIRM", "REPLY_LEN", "COMMAND_LEN",
     "DEFAULT_TICK_PERIOD", "tick_scale", "DEFAULT_GYRO_GAIN_SCALE", "GAIN_DIVISOR",
     "count_scale", "COUNT", "rate_scale", "sensor_widths",
     # UART
@@ -52,6 +53,17 @@ def check_header(header):
         raise ValueError("header must be one of "
                          f"{', '.join(f'{c:#04x}' for c in VECTOR_COMMANDS)}, not {header!r}")
 
+
+# 3DM-GX1 protocol, "continuous mode" (0x10): the command is 0x10, a confirming 0x00, and the
+# command to repeat. The 7-byte reply is taken to have the layout of the sensor's other short
+# replies (header byte = 0x10, a 16-bit value word 0x00 <command>, the timer-tick word, and
+# a checksum = header + the two words, mod 2**16) as public drivers read them; its exact layout
+# in the v3.1 manual could not be checked here, hence ``expect_reply`` (see
+# :class:`hdl.uart_gx1.GX1Protocol`).
+CONTINUOUS_MODE = 0x10
+CONTINUOUS_CONFIRM = 0x00
+REPLY_LEN = 7
+COMMAND_LEN = 3
 
 # Inertial Interface: "The time scale factor, 0.003 = 3/125 x 2**-3, however, cannot be
 # implemented without introducing rounding error" (Table 2). Public drivers state 6.5536 ms

@@ -53,7 +53,8 @@ class UARTReceiver(wiring.Component):
     Parameters
     ----------
     divisor : int
-        Bit period in clock cycles (see :func:`hdl.params.baud_divisor`), at least :data:`MIN_DIVISOR`.
+        Bit period in clock cycles (see :func:`hdl.params.baud_divisor`), at least
+        :data:`hdl.params.MIN_DIVISOR`.
 
     Members
     -------
@@ -136,7 +137,8 @@ class UARTTransmitter(wiring.Component):
     Parameters
     ----------
     divisor : int
-        Bit period in clock cycles (see :func:`hdl.params.baud_divisor`), at least :data:`MIN_DIVISOR`.
+        Bit period in clock cycles (see :func:`hdl.params.baud_divisor`), at least
+        :data:`hdl.params.MIN_DIVISOR`.
 
     Members
     -------

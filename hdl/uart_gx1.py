@@ -31,13 +31,14 @@ from amaranth.lib.wiring import In, Out
 
 from .formats import check_int
 from .params import (PACKET_LEN, WORDS, INSTANTANEOUS_VECTORS, DEFAULT_TICK_PERIOD,
-                     DEFAULT_GYRO_GAIN_SCALE, check_header, tick_scale, rate_scale,
-                     sensor_widths, baud_divisor)
+                     DEFAULT_GYRO_GAIN_SCALE, CONTINUOUS_MODE, CONTINUOUS_CONFIRM, REPLY_LEN,
+                     COMMAND_LEN, check_header, tick_scale, rate_scale, sensor_widths,
+                     baud_divisor)
 from .pipeline import saturating_increment
 from .uart import rx_layout, UARTReceiver, UARTTransmitter
 
 
-__all__ = ["word_layout", "GX1PacketParser", "GX1SensorInterface", "CONTINUOUS_MODE", "CONTINUOUS_CONFIRM", "REPLY_LEN", "COMMAND_LEN", "GX1Protocol",
+__all__ = ["word_layout", "GX1PacketParser", "GX1SensorInterface", "GX1Protocol",
            "GX1Link"]
 
 
@@ -306,16 +307,6 @@ class GX1SensorInterface(wiring.Component):
                     m.d.sync += self.rates[axis].eq(_times(raw[axis], self._rate_gain))
         return m
 
-
-# 3DM-GX1 protocol, "continuous mode" (0x10): the command is 0x10, a confirming 0x00, and the
-# command to repeat. The 7-byte reply is taken to have the layout of the sensor's other short
-# replies (header byte = 0x10, a 16-bit value word 0x00 <command>, the timer-tick word, and
-# a checksum = header + the two words, mod 2**16) as public drivers read them; its exact layout
-# in the v3.1 manual could not be checked here, hence ``expect_reply`` (see GX1Protocol).
-CONTINUOUS_MODE = 0x10
-CONTINUOUS_CONFIRM = 0x00
-REPLY_LEN = 7
-COMMAND_LEN = 3
 
 
 class GX1Protocol(wiring.Component):

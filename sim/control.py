@@ -15,21 +15,21 @@ alpha x 2**beta must keep accurate.
 
 and for yaw, rate feedback on the pilot's yaw-rate command, ``u_y = sat(rnd(Ky (r_c - r)))``.
 The pilot's commands come from the receiver's pulse widths ``w`` in clock cycles
-(:class:`hdl.params.StickMapping`): centre ``c`` = 1.5 ms, full deflection ``h`` = 0.5 ms to +-S degrees
-(roll and pitch, ``G``; S from the drift budget, :func:`hdl.params.stick_scale`) or to +-the
-largest yaw rate (``Gy``); the throttle is ``clamp(w, low, low + span) - low``, 1-2 ms to the
-whole ESC range.
+(:class:`hdl.params.StickMapping`): centre ``c`` = 1.5 ms, full deflection ``h`` = 0.5 ms to
++-S degrees (roll and pitch, ``G``; S from the drift budget, :func:`hdl.params.stick_scale`) or
+to +-the largest yaw rate (``Gy``); the throttle is ``clamp(w, low, low + span) - low``, 1-2 ms
+to the whole ESC range.
 The mixer of the "+" configuration (x along the front arm, y along the right arm, z down)::
 
     front = T + u_pitch + u_yaw      right = T - u_roll - u_yaw
     back  = T - u_pitch + u_yaw      left  = T + u_roll - u_yaw
 
-each ``clamp(rnd(...), 0, span)``. Every gain is ``alpha * 2**beta`` (:class:`hdl.params.Gain`), a ratio
-of raw fixed-point units: angles in 2**-14 rad (Q2.14), rates in 2**-12 rad/s (Q3.12), the lead
-state and the axis commands in 2**-FR PWM cycles with ``FR = 17 - bits_for(span)``, so that
-their range, +-2**17, covers a full command twice; the throttle and the motors in PWM cycles,
-0 to ``span`` (the ESC outputs' variable part). ``rnd`` rounds half up (floor(x + 1/2)) and
-``sat`` saturates to 18-bit signed; nothing wraps.
+each ``clamp(rnd(...), 0, span)``. Every gain is ``alpha * 2**beta``
+(:class:`hdl.params.Gain`), a ratio of raw fixed-point units: angles in 2**-14 rad (Q2.14),
+rates in 2**-12 rad/s (Q3.12), the lead state and the axis commands in 2**-FR PWM cycles with
+``FR = 17 - bits_for(span)``, so that their range, +-2**17, covers a full command twice; the
+throttle and the motors in PWM cycles, 0 to ``span`` (the ESC outputs' variable part). ``rnd``
+rounds half up (floor(x + 1/2)) and ``sat`` saturates to 18-bit signed; nothing wraps.
 """
 
 from hdl.params import ControlGains, StickMapping, STATE_BITS, command_frac_bits

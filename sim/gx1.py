@@ -26,15 +26,15 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 
 # Protocol constants and the conversion constants (generator parameters) live with the gateware.
-from hdl.uart_gx1 import CONTINUOUS_MODE, CONTINUOUS_CONFIRM
 from hdl.params import (PACKET_LEN, VECTOR_COMMANDS, INSTANTANEOUS_VECTORS, check_header,
+                        CONTINUOUS_MODE, CONTINUOUS_CONFIRM,
                         DEFAULT_TICK_PERIOD, DEFAULT_GYRO_GAIN_SCALE, tick_scale,
                         count_scale)
 
 
 __all__ = ["Packet", "checksum", "encode_packet", "decode_packet", "ParserCounts",
-           "ReferenceParser", "table2", "continuous_command", "encode_reply", "FAULT_KINDS", "corrupt",
-           "FaultInjector", "Segment", "GX1Emulator"]
+           "ReferenceParser", "table2", "continuous_command", "encode_reply", "FAULT_KINDS",
+           "corrupt", "FaultInjector", "Segment", "GX1Emulator"]
 
 
 def _check_words(name, words, count, signed):
