@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from hdl.fpmath import FloatFormat, FixedFormat, FloatAdd, FloatMul
+from hdl.fpmath import FloatFormat, FixedFormat, ParallelFloatAdd, IterativeFloatAdd, FloatMul
 from sim import fpmodel
 
 
@@ -35,8 +35,8 @@ def bench_pysim(n=2000, fmt=FloatFormat(), seed=0):
     rng = np.random.default_rng(seed)
     results = {}
     for name, dut in (("float_mul", FloatMul(fmt)),
-                      ("float_add_parallel", FloatAdd(fmt, "parallel")),
-                      ("float_add_iterative", FloatAdd(fmt, "iterative"))):
+                      ("float_add_parallel", ParallelFloatAdd(fmt)),
+                      ("float_add_iterative", IterativeFloatAdd(fmt))):
         operands = rng.integers(0, 1 << (2 * fmt.width), n).tolist()
         cycles = 0
 
@@ -156,13 +156,13 @@ def bench_montecarlo(runs=37, duration=300.0):
 def bench_dcm_cycles(updates=40, seed=0):
     """Cycles per update of both DCM architectures in pysim, on random data sets."""
     from amaranth.sim import Simulator
-    from hdl.dcm_seq import DCMEngine
+    from hdl.dcm_seq import dcm_engine
     from sim import attitude
     rng = np.random.default_rng(seed)
     rate_fixed, dt_fixed = attitude.corrected_format(21, 16, 15), attitude.dt_format(18, 10)
     results = {}
     for architecture in ("paper", "minimal"):
-        dut = DCMEngine(FloatFormat(), architecture, rate_fixed=rate_fixed, dt_fixed=dt_fixed)
+        dut = dcm_engine(FloatFormat(), architecture, rate_fixed=rate_fixed, dt_fixed=dt_fixed)
         cycles = []
 
         async def testbench(ctx, dut=dut, cycles=cycles):
@@ -185,7 +185,7 @@ def bench_dcm_cycles(updates=40, seed=0):
         sim.add_testbench(testbench)
         sim.run()
         results[architecture] = {"min": min(cycles), "mean": sum(cycles) / len(cycles),
-                                 "max": max(cycles), "bound": dut.latency}
+                                 "max": max(cycles), "latency": str(dut.latency)}
     return results
 
 
@@ -271,7 +271,7 @@ def main(args):
           f"{r['seconds']:.1f} s (goal < 60 s)")
     for architecture, r in bench_dcm_cycles().items():
         print(f"pysim  DCM {architecture:8s} cycles per update: min {r['min']}, mean "
-              f"{r['mean']:.0f}, max {r['max']} (bound {r['bound']})")
+              f"{r['mean']:.0f}, max {r['max']} (latency {r['latency']})")
     import tempfile
     with tempfile.TemporaryDirectory() as workdir:
         for architecture, runs in bench_simulators(workdir).items():

@@ -10,12 +10,13 @@ joins the report with one more entry in :data:`BLOCKS`.
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
-from hdl.fpmath import FloatFormat, FloatAdd, FloatMul, FixedFormat, FixedToFloat, FloatToFixed
+from hdl.fpmath import (FloatFormat, FixedFormat, ParallelFloatAdd, IterativeFloatAdd, FloatMul,
+                        ParallelFixedToFloat, ParallelFloatToFixed)
 from hdl.fixedref import FixedAdd, FixedMul
 from hdl.uart import UARTReceiver, UARTTransmitter, baud_divisor
 from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, GX1Protocol, GX1Link
 from hdl.bias import BiasSummer, bias_bits, corrected_format, dt_format
-from hdl.dcm_seq import DCMEngine
+from hdl.dcm_seq import dcm_engine
 from hdl.pwm import PWMOutputs, ReceiverCapture
 from hdl.arming import Arming
 from hdl.control import ControlLaw
@@ -90,8 +91,8 @@ def _dcm_block(name, title, architecture, renormalize=0, **targets):
     if renormalize:
         params["renormalize"] = renormalize
     return Block(name, title,
-                 lambda: DCMEngine(_PAPER_FMT, architecture, rate_fixed=_CORRECTED, dt_fixed=_DT,
-                                   angle=_ANGLE_FIXED, renormalize=renormalize),
+                 lambda: dcm_engine(_PAPER_FMT, architecture, rate_fixed=_CORRECTED, dt_fixed=_DT,
+                                    angle=_ANGLE_FIXED, renormalize=renormalize),
                  params,
                  # Calculating Attitude: "the matrix multiplication occupies 1191 slices and 3
                  # multipliers"; no latency is given.
@@ -118,12 +119,12 @@ def _system_block(name, title, architecture, **targets):
 
 BLOCKS = [
     Block("float_add_parallel", "Float add, parallel (paper)",
-          lambda: FloatAdd(_PAPER_FMT, "parallel"),
+          lambda: ParallelFloatAdd(_PAPER_FMT),
           {**_fmt_params(_PAPER_FMT), "architecture": "parallel"},
           paper=PaperRow("Addition, float", 421, 0, 14.3),        # Table 3
           target_slices=250, target_mult18=0),
     Block("float_add_iterative", "Float add, iterative (minimal area)",
-          lambda: FloatAdd(_PAPER_FMT, "iterative"),
+          lambda: IterativeFloatAdd(_PAPER_FMT),
           {**_fmt_params(_PAPER_FMT), "architecture": "iterative"},
           paper=PaperRow("Addition, float", 421, 0, 14.3),        # Table 3
           target_slices=80, target_mult18=0),
@@ -133,10 +134,10 @@ BLOCKS = [
           paper=PaperRow("Multiplication, float", 51, 1, 15.1),   # Table 3
           target_slices=40, target_mult18=1),
     Block("fixed_to_float", "Fixed to float (Q16.0 to float)",
-          lambda: FixedToFloat(_RATE_FIXED, _PAPER_FMT),
+          lambda: ParallelFixedToFloat(_RATE_FIXED, _PAPER_FMT),
           {**_fmt_params(_PAPER_FMT), "fixed": _RATE_FIXED.describe()}),
     Block("float_to_fixed", "Float to fixed (float to Q2.14)",
-          lambda: FloatToFixed(_PAPER_FMT, _ANGLE_FIXED),
+          lambda: ParallelFloatToFixed(_PAPER_FMT, _ANGLE_FIXED),
           {**_fmt_params(_PAPER_FMT), "fixed": _ANGLE_FIXED.describe()}),
     Block("uart_rx", "UART receiver (8N1)",
           lambda: UARTReceiver(_DIVISOR),

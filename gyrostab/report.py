@@ -26,6 +26,8 @@ from dataclasses import dataclass, asdict
 
 from amaranth.back import rtlil
 
+from hdl.fpmath import Latency
+
 from . import __version__
 from .blocks import BLOCKS, GROUPS, DEVICES
 
@@ -135,13 +137,24 @@ def synthesize(component, name, workdir):
     raise RuntimeError(f"Yosys failed on {name}:\n" + "\n".join(errors))
 
 
+def _latency(component):
+    """The component's :class:`~hdl.fpmath.Latency`, if it states one; a plain number of
+    cycles (the fixed-point references, the control law) is exact."""
+    latency = getattr(component, "latency", None)
+    if latency is None or isinstance(latency, Latency):
+        return latency
+    return Latency(latency)
+
+
 def _entry(block, component, synthesised):
     resources, mapper = synthesised
+    latency = _latency(component)
     entry = {
         "name": block.name,
         "title": block.title,
         "params": block.params,
-        "latency_cycles": getattr(component, "latency", None),
+        "latency_cycles": None if latency is None else latency.cycles,
+        "latency_exact": None if latency is None else latency.exact,
         "pipelined": getattr(component, "pipelined", None),
         "cells": {k: v for k, v in asdict(resources).items() if k != "other"},
         "other_cells": resources.other,
@@ -222,7 +235,7 @@ def readme_table(report):
         paper = e["paper"]
         paper_txt = "" if paper is None else f"{paper['slices']} / {paper['mult18']}"
         lat = e["latency_cycles"]
-        lat_txt = "" if lat is None else (str(lat) if e["pipelined"] else f"<= {lat}")
+        lat_txt = "" if lat is None else str(Latency(lat, e["latency_exact"]))
         lines.append(f"| {e['title']} | {e['slices']} | {e['cells']['mult18']} | "
                      f"{e['cells']['bram']} | {lat_txt} | {paper_txt} | {_target_cell(e)} |")
     for g in report.get("groups", []):

@@ -11,29 +11,32 @@ Each update takes one sensor data set (bias-corrected rates and dt, fixed point)
    signed fixed point.
 
 This is exactly the computation of :mod:`sim.attitude`, the golden model, rounding for
-rounding; the model is written from the equations, not from this schedule. Both architectures
-convert the rates and dt on one fixed-to-float converter: dt enters it placed just below the
-rates' sign bit, and its exponent is corrected afterwards, which keeps its rounding exact.
+rounding; the model is written from the equations, not from this schedule. Two
+implementations share one signature (:class:`DCMEngineBase`); :func:`dcm_engine` picks one by
+the architecture :class:`hdl.top.Config` names (:data:`ARCHITECTURES`). Both convert the rates
+and dt on one fixed-to-float converter: dt enters it placed just below the rates' sign bit,
+and its exponent is corrected afterwards, which keeps its rounding exact.
 
-``architecture="paper"`` is the paper's: "the matrix multiplication is subdivided first into a
-series of dot products and then into a series of additions, each of which is carried out
-sequentially using the same hardware". The three products of a dot product run at once on
-three float multipliers (which also form the increments), the two additions one after the other
-on one pipelined float adder. The matrix sits in registers; the engine always works on the
-first row and, when a row is done, rotates the rows up and puts the new row last, so that no
-operand needs a row multiplexer. 97 cycles per update. With ``renormalize`` the same units run
-the steps of :data:`PAPER_RENORMALIZATION` after every N-th update, 126 cycles more.
+:class:`PaperDCMEngine` (``"paper"``) is the paper's: "the matrix multiplication is subdivided
+first into a series of dot products and then into a series of additions, each of which is
+carried out sequentially using the same hardware". The three products of a dot product run at
+once on three float multipliers (which also form the increments), the two additions one after
+the other on one pipelined float adder. The matrix sits in registers; the engine always works
+on the first row and, when a row is done, rotates the rows up and puts the new row last, so
+that no operand needs a row multiplexer. Exactly 97 cycles per update. With ``renormalize``
+the same units run the steps of :data:`PAPER_RENORMALIZATION` after every N-th update, 126
+cycles more.
 
-``architecture="minimal"`` trades time for area: one float multiplier, the iterative float
-adder and converters, and the matrix, increments and temporaries in a 16-word register file in
-distributed RAM, run by a 52-instruction program (:func:`minimal_program`). It uses the
-structure of ``I + Theta x``: the ones need no product (``x * 1 = x`` exactly) and the
-negated angles become subtractions (``x * -y = -(x * y)`` exactly, and ``+`` commutes), so an
-update takes 18 products and 18 sums instead of 27 and 18, with the same roundings as the
+:class:`MinimalDCMEngine` (``"minimal"``) trades time for area: one float multiplier, the
+iterative float adder and converters, and the matrix, increments and temporaries in a 16-word
+register file in distributed RAM, run by a 52-instruction program (:func:`minimal_program`).
+It uses the structure of ``I + Theta x``: the ones need no product (``x * 1 = x`` exactly) and
+the negated angles become subtractions (``x * -y = -(x * y)`` exactly, and ``+`` commutes), so
+an update takes 18 products and 18 sums instead of 27 and 18, with the same roundings as the
 direct form, bit for bit. Each new row is formed in temporaries and written back, the last
 element in place. Its cycles per update depend on the data (the adder and converters are
-bit-serial): 894-1226, mean 1046, over 1000 updates of the Fig. 7-like profile; a
-renormalisation adds about 1300 more.
+bit-serial): 894-1226, mean 1046, over 1000 updates of the Fig. 7-like profile, within the
+bound of its ``latency``; a renormalisation adds about 1300 more.
 """
 
 from fractions import Fraction
@@ -46,14 +49,14 @@ from amaranth.lib.wiring import In, Out
 from .bias import BiasSummer, sample_layout, corrected_format, dt_format
 from .formats import (FloatFormat, FixedFormat, check_float_format, check_fixed_format,
                       check_int, check_choice)
-from .fpmath import FloatAdd, FloatMul, FixedToFloat, FloatToFixed
+from .fpmath import (Latency, FloatMul, ParallelFloatAdd, IterativeFloatAdd,
+                     ParallelFixedToFloat, IterativeFixedToFloat, ParallelFloatToFixed,
+                     IterativeFloatToFixed)
 
 
-__all__ = ["ARCHITECTURES", "euler_layout", "Op", "CONSTANTS", "INSTRUCTION", "minimal_program",
-           "PAPER_RENORMALIZATION", "DCMEngine", "AttitudeCore"]
-
-
-ARCHITECTURES = ("paper", "minimal")
+__all__ = ["euler_layout", "Op", "CONSTANTS", "INSTRUCTION", "minimal_program",
+           "PAPER_RENORMALIZATION", "DCMEngineBase", "PaperDCMEngine", "MinimalDCMEngine",
+           "ARCHITECTURES", "dcm_engine", "AttitudeCore"]
 
 
 def euler_layout(angle):
@@ -215,16 +218,18 @@ def _dt_placement(fmt, rate_fixed, dt_fixed):
     return shift, offset
 
 
-class DCMEngine(wiring.Component):
-    """Propagates the direction cosine matrix once per data set; see the module docstring.
+class DCMEngineBase(wiring.Component):
+    """The sequential direction-cosine-matrix engine, propagating the matrix once per data
+    set: the signature, parameters and shared parts of :class:`PaperDCMEngine` and
+    :class:`MinimalDCMEngine`; see the module docstring. The ``latency`` of an update and the
+    ``renormalization_latency`` of one followed by a renormalisation are
+    :class:`hdl.fpmath.Latency` values: exact for the paper's engine, bounds for the minimal.
 
     Parameters
     ----------
     fmt : FloatFormat
         The float format of the matrix and the arithmetic (the paper's: 6-bit exponent,
         18-bit mantissa).
-    architecture : str
-        One of :data:`ARCHITECTURES`.
     rate_fixed, dt_fixed : FixedFormat
         Formats of the corrected rates and of dt (:func:`hdl.bias.corrected_format`,
         :func:`hdl.bias.dt_format`); dt is unsigned, one bit narrower than ``dt_fixed``. dt
@@ -244,93 +249,44 @@ class DCMEngine(wiring.Component):
         Data sets; taken when the previous update has finished.
     o : ``Out(stream.Signature(euler_layout(angle)))``
         The angles after each update.
-    matrix : ``Out(ArrayLayout(fmt.width, 9))``
-        ``"paper"`` only: the matrix, row by row (initially the identity: a level start),
-        updated with ``o``. The minimal architecture keeps it in :attr:`register_file`.
     overflow : ``Out(1)``
         Sticky: some float operation saturated.
     """
-    def __init__(self, fmt=FloatFormat(), architecture="paper", *, rate_fixed, dt_fixed,
-                 angle=FixedFormat(2, 14), renormalize=0):
+    #: The implementations of the rate converter, the adder and the angle converter (each
+    #: engine names its own).
+    _TO_FLOAT = _ADD = _TO_FIXED = None
+    pipelined = False
+
+    def __init__(self, fmt=FloatFormat(), *, rate_fixed, dt_fixed, angle=FixedFormat(2, 14),
+                 renormalize=0):
         check_float_format(fmt)
-        check_choice("architecture", architecture, ARCHITECTURES)
         check_int("renormalize", renormalize, 0, 1 << 16)
         self._renormalize = renormalize
         check_fixed_format(rate_fixed)
         check_fixed_format(dt_fixed)
         check_fixed_format(angle)
         self._fmt = fmt
-        self._architecture = architecture
         self._rate_fixed, self._dt_fixed, self._angle = rate_fixed, dt_fixed, angle
         self._dt_shift, self._dt_offset = _dt_placement(fmt, rate_fixed, dt_fixed)
-        identity = [_float_const(fmt, 1 if r == c else 0) for r in range(3) for c in range(3)]
-        members = {
+        self._identity = [_float_const(fmt, 1 if r == c else 0)
+                          for r in range(3) for c in range(3)]
+        # Here, not in elaborate, for their latencies.
+        self._cvt = self._TO_FLOAT(rate_fixed, fmt)
+        self._add = self._ADD(fmt)
+        self._to_fixed = self._TO_FIXED(fmt, angle)
+        super().__init__(self._members())
+
+    def _members(self):
+        rate_fixed, dt_fixed = self._rate_fixed, self._dt_fixed
+        return {
             "i": In(stream.Signature(sample_layout(rate_fixed.width, dt_fixed.width - 1))),
-            "o": Out(stream.Signature(euler_layout(angle))),
+            "o": Out(stream.Signature(euler_layout(self._angle))),
             "overflow": Out(1),
         }
-        if architecture == "paper":
-            members["matrix"] = Out(data.ArrayLayout(fmt.width, 9), init=identity)
-            self._add = FloatAdd(fmt, "parallel")     # here for its latency
-        else:
-            self._rf = Memory(shape=fmt.width, depth=16, init=identity)
-            # Here for their latency bounds.
-            self._add = FloatAdd(fmt, "iterative")
-            self._cvt = FixedToFloat(rate_fixed, fmt, "iterative")
-            self._to_fixed = FloatToFixed(fmt, angle, "iterative")
-        super().__init__(members)
 
     @property
     def fmt(self):
         return self._fmt
-
-    @property
-    def architecture(self):
-        return self._architecture
-
-    @property
-    def register_file(self):
-        """``"minimal"`` only: the register file (words 0-8 the matrix, row by row), for
-        simulation."""
-        return self._rf.data
-
-    @property
-    def latency(self):
-        """Cycles from taking a data set on ``i`` to its angles on ``o``, for an update without
-        renormalisation. ``"paper"``: exactly this: 1 to take it; 4 plus the converter's
-        latency to convert (the four conversions overlap); an issue cycle and the
-        multipliers' latency for the increments; per element of the nine, an issue cycle, the
-        multipliers' latency and two sums; 3 plus the converter's latency for the angles; 1 to
-        show them. ``"minimal"``: a bound, with every sum and conversion at its unit's bound.
-        tests/test_dcm.py measures both."""
-        if self._architecture == "paper":
-            mul, add = FloatMul.latency, self._add.latency
-            return (1 + (4 + FixedToFloat.PARALLEL_LATENCY) + (1 + mul)
-                    + 9 * (1 + mul + 2 * add) + (3 + FloatToFixed.PARALLEL_LATENCY) + 1)
-        return 1 + self._program_cycles(minimal_program()) + 1
-
-    @property
-    def renormalization_latency(self):
-        """The extra cycles of an update that is followed by a renormalisation (0 without
-        ``renormalize``): exactly for ``"paper"`` (each step issues in one cycle and waits for
-        its unit), a bound for ``"minimal"``."""
-        if not self._renormalize:
-            return 0
-        if self._architecture == "paper":
-            unit = {"mul": FloatMul.latency, "mov": 0, "add": self._add.latency}
-            return sum(1 + unit.get(kind, unit["add"]) for kind, *_ in PAPER_RENORMALIZATION)
-        return self._program_cycles(_renormalization())
-
-    def _program_cycles(self, program):
-        # Every instruction: its issue cycle, and its unit's cycles (MOV and CONST write as
-        # they issue).
-        unit = {Op.MUL: FloatMul.latency, Op.MOV: 0, Op.CONST: 0,
-                Op.ADD: self._add.latency, Op.SUB: self._add.latency,
-                Op.CVT_DT: self._cvt.latency, Op.CVT_RATE: self._cvt.latency,
-                Op.ANGLE: self._to_fixed.latency}
-        return sum(1 + unit[op] for op, *_ in program)
-
-    pipelined = False
 
     def _dt_input(self, dt):
         """dt placed for the rate converter."""
@@ -357,20 +313,67 @@ class DCMEngine(wiring.Component):
             m.d.sync += [saturated.eq(0), *when_taken]
             m.next = "IDLE"
 
+    def _count_updates(self):
+        """``(due, step)``: whether a renormalisation is due after this update (the N-th since
+        the last), and the counter's step for the OUTPUT state."""
+        if not self._renormalize:
+            return Const(0), []
+        count = Signal(range(self._renormalize), name="since_renormalization")
+        due = count == self._renormalize - 1
+        return due, [count.eq(Mux(due, 0, count + 1))]
+
+
+class PaperDCMEngine(DCMEngineBase):
+    """The paper's DCM engine: three float multipliers and one pipelined float adder, the
+    matrix in registers; see the module docstring. Parameters and members as for
+    :class:`DCMEngineBase`, and:
+
+    Members
+    -------
+    matrix : ``Out(ArrayLayout(fmt.width, 9))``
+        The matrix, row by row (initially the identity: a level start), updated with ``o``.
+    """
+    _TO_FLOAT, _ADD, _TO_FIXED = ParallelFixedToFloat, ParallelFloatAdd, ParallelFloatToFixed
+
+    def _members(self):
+        return {**super()._members(),
+                "matrix": Out(data.ArrayLayout(self._fmt.width, 9), init=self._identity)}
+
+    @property
+    def latency(self):
+        """Exactly the cycles from taking a data set on ``i`` to its angles on ``o``, for an
+        update without renormalisation: 1 to take it; 4 plus the converter's latency to
+        convert (the four conversions overlap); an issue cycle and the multipliers' latency
+        for the increments; per element of the nine, an issue cycle, the multipliers' latency
+        and two sums; 3 plus the converter's latency for the angles; 1 to show them.
+        tests/test_dcm.py measures it."""
+        mul, add = FloatMul.latency.cycles, self._add.latency.cycles
+        cvt, to_fixed = self._cvt.latency.cycles, self._to_fixed.latency.cycles
+        return Latency(1 + (4 + cvt) + (1 + mul) + 9 * (1 + mul + 2 * add) + (3 + to_fixed)
+                       + 1)
+
+    @property
+    def renormalization_latency(self):
+        """Exactly the extra cycles of an update that is followed by a renormalisation (0
+        without ``renormalize``): each step issues in one cycle and waits for its unit."""
+        if not self._renormalize:
+            return Latency(0)
+        unit = {"mul": FloatMul.latency.cycles, "mov": 0, "add": self._add.latency.cycles}
+        return Latency(sum(1 + unit.get(kind, unit["add"])
+                           for kind, *_ in PAPER_RENORMALIZATION))
+
     def elaborate(self, platform):
-        if self._architecture == "minimal":
-            return self._elaborate_minimal()
         m = Module()
         fmt = self._fmt
         sign_bit = 1 << (fmt.width - 1)
         one = Const(_float_const(fmt, 1), fmt.width)
 
-        m.submodules.cvt = cvt = FixedToFloat(self._rate_fixed, fmt)
+        m.submodules.cvt = cvt = self._cvt
         muls = [FloatMul(fmt) for _ in range(3)]
         for k, mul in enumerate(muls):
             m.submodules[f"mul{k}"] = mul
         m.submodules.add = add = self._add
-        m.submodules.to_fixed = to_fixed = FloatToFixed(fmt, self._angle)
+        m.submodules.to_fixed = to_fixed = self._to_fixed
 
         c = [self.matrix[k] for k in range(9)]
         rates = [Signal(signed(self._rate_fixed.width), name=f"rate{k}") for k in range(3)]
@@ -509,7 +512,7 @@ class DCMEngine(wiring.Component):
 
             if self._renormalize:
                 temps = dict(zip(("t0", "t1", "t2", "h", "n0", "n1"), theta + [dtf] + new))
-                self._paper_renormalization(m, muls, add, c, temps, flag)
+                self._renormalization_states(m, muls, add, c, temps, flag)
 
             # Roll C32, pitch -C31, yaw C21 through one converter.
             with m.State("EULER"):
@@ -536,16 +539,7 @@ class DCMEngine(wiring.Component):
                 self._output(m, angles, saturated, count_step)
         return m
 
-    def _count_updates(self):
-        """``(due, step)``: whether a renormalisation is due after this update (the N-th since
-        the last), and the counter's step for the OUTPUT state."""
-        if not self._renormalize:
-            return Const(0), []
-        count = Signal(range(self._renormalize), name="since_renormalization")
-        due = count == self._renormalize - 1
-        return due, [count.eq(Mux(due, 0, count + 1))]
-
-    def _paper_renormalization(self, m, muls, add, c, temps, flag):
+    def _renormalization_states(self, m, muls, add, c, temps, flag):
         """The renormalisation on the paper architecture's three multipliers and adder: the
         steps of :data:`PAPER_RENORMALIZATION` one after the other (states ``RENORM_k``), each
         its products in lockstep or one sum, then EULER."""
@@ -595,7 +589,48 @@ class DCMEngine(wiring.Component):
                         m.d.sync += regs[dst].eq(add.o.payload.value)
                         m.next = after
 
-    def _elaborate_minimal(self):
+
+class MinimalDCMEngine(DCMEngineBase):
+    """The DCM engine of minimal area: one float multiplier, the iterative adder and
+    converters, and a program over a register file; see the module docstring. Parameters and
+    members as for :class:`DCMEngineBase`.
+    """
+    _TO_FLOAT, _ADD, _TO_FIXED = IterativeFixedToFloat, IterativeFloatAdd, IterativeFloatToFixed
+
+    def __init__(self, fmt=FloatFormat(), **params):
+        super().__init__(fmt, **params)
+        self._rf = Memory(shape=self._fmt.width, depth=16, init=self._identity)
+
+    @property
+    def register_file(self):
+        """The register file (words 0-8 the matrix, row by row), for simulation."""
+        return self._rf.data
+
+    @property
+    def latency(self):
+        """A bound on the cycles from taking a data set on ``i`` to its angles on ``o``, for
+        an update without renormalisation: every sum and conversion at its unit's bound.
+        tests/test_dcm.py measures it."""
+        return Latency(1 + self._program_cycles(minimal_program()) + 1, exact=False)
+
+    @property
+    def renormalization_latency(self):
+        """A bound on the extra cycles of an update that is followed by a renormalisation (0,
+        exactly, without ``renormalize``)."""
+        if not self._renormalize:
+            return Latency(0)
+        return Latency(self._program_cycles(_renormalization()), exact=False)
+
+    def _program_cycles(self, program):
+        # Every instruction: its issue cycle, and its unit's cycles (MOV and CONST write as
+        # they issue).
+        add, cvt = self._add.latency.cycles, self._cvt.latency.cycles
+        unit = {Op.MUL: FloatMul.latency.cycles, Op.MOV: 0, Op.CONST: 0,
+                Op.ADD: add, Op.SUB: add, Op.CVT_DT: cvt, Op.CVT_RATE: cvt,
+                Op.ANGLE: self._to_fixed.latency.cycles}
+        return sum(1 + unit[op] for op, *_ in program)
+
+    def elaborate(self, platform):
         m = Module()
         fmt = self._fmt
         sign_bit = 1 << (fmt.width - 1)
@@ -700,6 +735,17 @@ class DCMEngine(wiring.Component):
         return m
 
 
+#: The DCM engine's implementations, by the architecture :class:`hdl.top.Config` names.
+ARCHITECTURES = {"paper": PaperDCMEngine, "minimal": MinimalDCMEngine}
+
+
+def dcm_engine(fmt=FloatFormat(), architecture="paper", **params):
+    """The DCM engine of ``architecture``, one of :data:`ARCHITECTURES` (else ValueError);
+    ``fmt`` and the keyword ``params`` as for :class:`DCMEngineBase`."""
+    check_choice("architecture", architecture, ARCHITECTURES)
+    return ARCHITECTURES[architecture](fmt, **params)
+
+
 class AttitudeCore(wiring.Component):
     """The attitude core from the generic sensor interface to Euler angles: the bias summer
     (:class:`hdl.bias.BiasSummer`) in front of the DCM engine.
@@ -707,7 +753,7 @@ class AttitudeCore(wiring.Component):
     Parameters
     ----------
     fmt, architecture, angle, renormalize :
-        As for :class:`DCMEngine`.
+        As for :func:`dcm_engine`.
     b : int
         Bias bits (:func:`sim.attitude.bias_bits` of the initialisation period).
     rate_width, rate_frac_bits, dt_width, time_scale_bits : int
@@ -725,15 +771,15 @@ class AttitudeCore(wiring.Component):
     init_done, remaining, dropped :
         As for :class:`hdl.bias.BiasSummer`.
     overflow : ``Out(1)``
-        As for :class:`DCMEngine`.
+        As for :class:`DCMEngineBase`.
     """
     def __init__(self, fmt=FloatFormat(), architecture="paper", *, b, rate_width=21,
                  rate_frac_bits=16, dt_width=18, time_scale_bits=10, angle=FixedFormat(2, 14),
                  renormalize=0):
         self._bias = BiasSummer(b, rate_width=rate_width, dt_width=dt_width)
-        self._engine = DCMEngine(fmt, architecture, angle=angle, renormalize=renormalize,
-                                 rate_fixed=corrected_format(rate_width, rate_frac_bits, b),
-                                 dt_fixed=dt_format(dt_width, time_scale_bits))
+        self._engine = dcm_engine(fmt, architecture, angle=angle, renormalize=renormalize,
+                                  rate_fixed=corrected_format(rate_width, rate_frac_bits, b),
+                                  dt_fixed=dt_format(dt_width, time_scale_bits))
         super().__init__({
             "rates": In(data.ArrayLayout(signed(rate_width), 3)),
             "dt": In(dt_width),

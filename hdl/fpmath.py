@@ -3,15 +3,21 @@
 The paper carries the direction cosine matrix in a float with a 6-bit exponent and an 18-bit
 mantissa and runs the matrix product on shared, sequential float hardware because a float
 adder is "prohibitively large" (Table 3: 421 slices against 27 for a 25-bit fixed-point add).
-This module holds those units, parameterised by a :class:`~hdl.formats.FloatFormat`:
+This module holds those units, parameterised by a :class:`~hdl.formats.FloatFormat`, each with
+two implementations behind one signature where area and time trade:
 
-* :class:`FloatAdd`, ``architecture="parallel"`` (the paper's: barrel alignment, add, leading-zero
-  normalisation, a 3-stage pipeline) or ``"iterative"`` (minimal area: bit-serial, one bit per
-  cycle, at most ``6 (man_bits + 3) + 8`` cycles; the 150 000-cycle frame at 50 MHz and
-  333 Hz leaves ample time);
-* :class:`FloatMul`, one cycle, which at the default format uses exactly one MULT18X18;
-* :class:`FixedToFloat` and :class:`FloatToFixed`, converting signed fixed point (the rates in,
-  the angles out) with the format's rounding, saturating.
+* the float adder: :class:`ParallelFloatAdd` (the paper's: barrel alignment, add, leading-zero
+  normalisation, a 3-stage pipeline) and :class:`IterativeFloatAdd` (minimal area: bit-serial,
+  one bit per cycle, at most ``6 (man_bits + 3) + 8`` cycles; the 150 000-cycle frame at
+  50 MHz and 333 Hz leaves ample time), both :class:`FloatAddBase`;
+* :class:`FloatMul`, two stages, which at the default format uses exactly one MULT18X18;
+* the converters of signed fixed point (the rates in, the angles out), with the format's
+  rounding, saturating: :class:`ParallelFixedToFloat` and :class:`IterativeFixedToFloat`
+  (:class:`FixedToFloatBase`), :class:`ParallelFloatToFixed` and
+  :class:`IterativeFloatToFixed` (:class:`FloatToFixedBase`).
+
+:data:`FLOAT_ADD`, :data:`FIXED_TO_FLOAT` and :data:`FLOAT_TO_FIXED` name the implementations
+by architecture, ``"parallel"`` or ``"iterative"``.
 
 Handshake (uniform across units)
 --------------------------------
@@ -19,12 +25,15 @@ Every unit has a sink ``i`` and a source ``o``, both :func:`amaranth.lib.stream.
 streams with ``valid``/``ready``. An operation starts on the cycle its operands transfer
 (``i.valid & i.ready``) and its result is offered on ``o`` until it transfers. The
 *latency* is the number of clock edges from the input transfer to the first cycle on which the
-result is valid: :attr:`FloatAdd.latency` etc. The pipelined units accept one operation per
-cycle and stall as a whole while their output is held; the iterative adder accepts a new
-operation once its result has left. Results carry the flags ``overflow`` (saturated to the
-largest magnitude) and ``underflow`` (a non-zero result flushed to zero), so a caller can count
-or react to them; :class:`FloatToFixed` has ``saturated``.
+result is valid; every unit's ``latency`` is a :class:`Latency`, exact for the pipelined units
+and a bound for the iterative ones, whose cycles depend on the data. The pipelined units
+accept one operation per cycle and stall as a whole while their output is held; the iterative
+ones accept a new operation once their result has left. Results carry the flags ``overflow``
+(saturated to the largest magnitude) and ``underflow`` (a non-zero result flushed to zero), so
+a caller can count or react to them; the float-to-fixed converters have ``saturated``.
 """
+
+from dataclasses import dataclass
 
 from amaranth.hdl import Module, Signal, Const, Mux, Cat, signed
 from amaranth.lib import data, stream, wiring
@@ -32,21 +41,32 @@ from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for
 
 from .formats import (FloatFormat, FixedFormat, ROUNDING_MODES, check_float_format,
-                      check_fixed_format, check_choice)
+                      check_fixed_format)
 from .pipeline import stall_pipeline
 
 
 __all__ = [
     "FloatFormat", "FixedFormat", "ROUNDING_MODES",
-    "operands_layout", "result_layout",
-    "FloatAdd", "FloatMul", "FixedToFloat", "FloatToFixed",
-    "ADD_ARCHITECTURES", "CONVERTER_ARCHITECTURES",
+    "Latency", "operands_layout", "result_layout",
+    "FloatAddBase", "ParallelFloatAdd", "IterativeFloatAdd", "FloatMul",
+    "FixedToFloatBase", "ParallelFixedToFloat", "IterativeFixedToFloat",
+    "FloatToFixedBase", "ParallelFloatToFixed", "IterativeFloatToFixed",
+    "FLOAT_ADD", "FIXED_TO_FLOAT", "FLOAT_TO_FIXED",
 ]
 
 
-#: Architectures of :class:`FloatAdd`.
-ADD_ARCHITECTURES = ("parallel", "iterative")
-CONVERTER_ARCHITECTURES = ("parallel", "iterative")
+@dataclass(frozen=True)
+class Latency:
+    """Clock edges from an input transfer to the first cycle its result is valid: exactly
+    ``cycles`` if ``exact``, else at most ``cycles`` (the cycles depend on the data).
+
+    It prints as the number, or as ``<= cycles`` for a bound.
+    """
+    cycles: int
+    exact: bool = True
+
+    def __str__(self):
+        return str(self.cycles) if self.exact else f"<= {self.cycles}"
 
 
 def operands_layout(fmt):
@@ -125,23 +145,9 @@ def _leading_zeros(m, value):
     return count
 
 
-class FloatAdd(wiring.Component):
-    """Float adder/subtractor, ``o = round(a + b)`` or ``round(a - b)`` when ``i.sub``.
-
-    ``"parallel"`` is the paper's adder: operands ordered by magnitude and the smaller aligned
-    by a barrel shifter (cycle 1), the significands added (cycle 2), the sum normalised by a
-    leading-zero count and shifter and rounded (cycle 3): latency 3, one operation per cycle.
-    ``"iterative"`` trades time for area: one full adder works bit-serially. The operand with
-    the smaller exponent is shifted right one place per cycle (what falls off kept as a sticky
-    bit), ``a - b`` or ``a + b`` is formed LSB first into a ring register, negated serially if
-    negative, normalised by rotating the leading one up to the top, rounded by a serial
-    incrementer if it rounds up, and saturated or flushed by one more pass if the exponent left
-    its range. With ``W = man_bits + 3``, ``A = min(|exp_a - exp_b|, W)`` and ``L`` the
-    position of the leading one of ``|a +- b|`` (0..W; W - 1 or W unless operands cancel), the
-    latency is ``A + W + 3`` for a zero result and otherwise
-    ``A + W + 4 + (W - L + 1) + (W + 1) * (negated + rounded + forced)``, where
-    ``rounded`` is 1 if the sum rounds up (``"nearest_even"`` only); :attr:`latency` is the
-    bound ``6 W + 8``.
+class FloatAddBase(wiring.Component):
+    """Float adder/subtractor, ``o = round(a + b)`` or ``round(a - b)`` when ``i.sub``: the
+    signature and parameters of :class:`ParallelFloatAdd` and :class:`IterativeFloatAdd`.
 
     Both keep three extra bits (guard, round, sticky) below the significand, which is enough
     for a correctly rounded sum.
@@ -149,8 +155,6 @@ class FloatAdd(wiring.Component):
     Parameters
     ----------
     fmt : FloatFormat
-    architecture : str
-        ``"parallel"`` or ``"iterative"``.
 
     Members
     -------
@@ -161,14 +165,10 @@ class FloatAdd(wiring.Component):
     ------
     TypeError
         If ``fmt`` is not a :class:`FloatFormat`.
-    ValueError
-        If ``architecture`` is not one of :data:`ADD_ARCHITECTURES`.
     """
-    def __init__(self, fmt=FloatFormat(), architecture="parallel"):
+    def __init__(self, fmt=FloatFormat()):
         check_float_format(fmt)
-        check_choice("architecture", architecture, ADD_ARCHITECTURES)
         self._fmt = fmt
-        self._architecture = architecture
         super().__init__({
             "i": In(stream.Signature(operands_layout(fmt))),
             "o": Out(stream.Signature(result_layout(fmt))),
@@ -178,21 +178,15 @@ class FloatAdd(wiring.Component):
     def fmt(self):
         return self._fmt
 
-    @property
-    def architecture(self):
-        return self._architecture
 
-    @property
-    def latency(self):
-        """Clock edges from operand transfer to a valid result (worst case if iterative)."""
-        if self._architecture == "parallel":
-            return 3
-        return 6 * (self._fmt.man_bits + 3) + 8
-
-    @property
-    def pipelined(self):
-        """Whether a new operation can start every cycle."""
-        return self._architecture == "parallel"
+class ParallelFloatAdd(FloatAddBase):
+    """The paper's float adder: operands ordered by magnitude and the smaller aligned by a
+    barrel shifter (cycle 1), the significands added (cycle 2), the sum normalised by a
+    leading-zero count and shifter and rounded (cycle 3): latency exactly 3, one operation per
+    cycle. Parameters and members as for :class:`FloatAddBase`.
+    """
+    latency = Latency(3)
+    pipelined = True
 
     def _order(self, m):
         """Operands ordered by magnitude, ``|x| >= |y|``, and the effective operation."""
@@ -210,19 +204,13 @@ class FloatAdd(wiring.Component):
         zero_sign = a.sign & b_sign
         return x, x_sign, y, y_sign, zero_sign
 
+
     def elaborate(self, platform):
         m = Module()
-        if self._architecture == "parallel":
-            self._elaborate_parallel(m)
-        else:
-            self._elaborate_iterative(m)
-        return m
-
-    def _elaborate_parallel(self, m):
         fmt = self._fmt
         p = fmt.man_bits
         W = p + 3                       # significand, guard, round, sticky
-        advance = stall_pipeline(m, self.i, self.o, latency=3)
+        advance = stall_pipeline(m, self.i, self.o, latency=self.latency.cycles)
         x, x_sign, y, y_sign, zero_sign = self._order(m)
         _, x_exp, x_mant = _unpack(x)
         _, y_exp, y_mant = _unpack(y)
@@ -274,8 +262,32 @@ class FloatAdd(wiring.Component):
                     mant=mant, guard=guard, sticky=sticky, zero=zero)
         with m.If(advance):
             m.d.sync += self.o.payload.eq(result)
+        return m
 
-    def _elaborate_iterative(self, m):
+
+class IterativeFloatAdd(FloatAddBase):
+    """Float adder of minimal area: one full adder works bit-serially.
+
+    The operand with the smaller exponent is shifted right one place per cycle (what falls off
+    kept as a sticky bit), ``a - b`` or ``a + b`` is formed LSB first into a ring register,
+    negated serially if negative, normalised by rotating the leading one up to the top, rounded
+    by a serial incrementer if it rounds up, and saturated or flushed by one more pass if the
+    exponent left its range. With ``W = man_bits + 3``, ``A = min(|exp_a - exp_b|, W)`` and
+    ``L`` the position of the leading one of ``|a +- b|`` (0..W; W - 1 or W unless operands
+    cancel), the latency is ``A + W + 3`` for a zero result and otherwise
+    ``A + W + 4 + (W - L + 1) + (W + 1) * (negated + rounded + forced)``, where ``rounded`` is
+    1 if the sum rounds up (``"nearest_even"`` only); :attr:`latency` is the bound
+    ``6 W + 8``. One operation at a time: a new one is accepted once the result has left.
+    Parameters and members as for :class:`FloatAddBase`.
+    """
+    pipelined = False
+
+    @property
+    def latency(self):
+        return Latency(6 * (self._fmt.man_bits + 3) + 8, exact=False)
+
+    def elaborate(self, platform):
+        m = Module()
         fmt = self._fmt
         p = fmt.man_bits
         W = p + 3                       # significand, guard, round, sticky
@@ -416,6 +428,7 @@ class FloatAdd(wiring.Component):
             self.o.payload.overflow.eq(overflow),
             self.o.payload.underflow.eq(underflow),
         ]
+        return m
 
 
 class FloatMul(wiring.Component):
@@ -438,7 +451,7 @@ class FloatMul(wiring.Component):
     """
     #: Two stages: the product, then normalisation and rounding (one stage was the paper
     #: configuration's critical path, see ``gyrostab fmax``).
-    latency = 2
+    latency = Latency(2)
     pipelined = True
 
     def __init__(self, fmt=FloatFormat()):
@@ -457,7 +470,7 @@ class FloatMul(wiring.Component):
         m = Module()
         fmt = self._fmt
         p, f = fmt.man_bits, fmt.frac_bits
-        advance = stall_pipeline(m, self.i, self.o, latency=2)
+        advance = stall_pipeline(m, self.i, self.o, latency=self.latency.cycles)
         a, b = self.i.payload.a, self.i.payload.b
 
         # Stage 1: the f x f product (the MULT18X18) and the operands' other terms.
@@ -493,15 +506,12 @@ class FloatMul(wiring.Component):
         return m
 
 
-class FixedToFloat(wiring.Component):
-    """Converter from signed fixed point to float, rounding by ``fmt.rounding``.
 
-    ``architecture="parallel"`` normalises with a leading-zero count and a barrel shifter:
-    latency 2 (the count, then the shift and the rounding), one conversion per cycle.
-    ``"iterative"`` (minimal area) shifts the magnitude
-    left one place per cycle until its leading one is at the top: latency ``lz + 2`` for a
-    value with ``lz`` leading zeros in ``fixed.width`` bits (2 for zero), at most
-    ``fixed.width + 1`` (:attr:`latency`), one conversion at a time. Both round alike.
+
+class FixedToFloatBase(wiring.Component):
+    """Converter from signed fixed point to float, rounding by ``fmt.rounding``: the signature
+    and parameters of :class:`ParallelFixedToFloat` and :class:`IterativeFixedToFloat`, which
+    round alike.
 
     Parameters
     ----------
@@ -509,21 +519,22 @@ class FixedToFloat(wiring.Component):
         Format of the input.
     fmt : FloatFormat
         Format of the result; out-of-range values saturate or flush as the format defines.
-    architecture : str
-        ``"parallel"`` or ``"iterative"``.
 
     Members
     -------
     i : ``In(stream.Signature(signed(fixed.width)))``
     o : ``Out(stream.Signature(result_layout(fmt)))``
+
+    Raises
+    ------
+    TypeError
+        If ``fixed`` is not a :class:`FixedFormat` or ``fmt`` not a :class:`FloatFormat`.
     """
-    def __init__(self, fixed, fmt=FloatFormat(), architecture="parallel"):
+    def __init__(self, fixed, fmt=FloatFormat()):
         check_fixed_format(fixed)
         check_float_format(fmt)
-        check_choice("architecture", architecture, CONVERTER_ARCHITECTURES)
         self._fixed = fixed
         self._fmt = fmt
-        self._architecture = architecture
         super().__init__({
             "i": In(stream.Signature(signed(fixed.width))),
             "o": Out(stream.Signature(result_layout(fmt))),
@@ -537,64 +548,82 @@ class FixedToFloat(wiring.Component):
     def fmt(self):
         return self._fmt
 
-    @property
-    def architecture(self):
-        return self._architecture
-
-    #: Cycles of the parallel architecture.
-    PARALLEL_LATENCY = 2
-
-    @property
-    def latency(self):
-        return self.PARALLEL_LATENCY if self._architecture == "parallel" else \
-            self._fixed.width + 1
-
-    @property
-    def pipelined(self):
-        return self._architecture == "parallel"
-
-    def elaborate(self, platform):
-        m = Module()
-        fmt, fixed = self._fmt, self._fixed
-        p, n = fmt.man_bits, fixed.width
-        norm = Signal(max(n, p) + 2)    # leading one at the top, two bits below for rounding
-        top = len(norm)
-        exp = Signal(signed(max(bits_for(n + fmt.bias), fmt.exp_bits) + 2))
-        result = Signal(result_layout(fmt))
+    def _magnitude(self, m):
+        """``(mag, norm)``: the input's magnitude, and a register for it normalised (its
+        leading one at the top, two bits below it for rounding)."""
+        p, n = self._fmt.man_bits, self._fixed.width
+        norm = Signal(max(n, p) + 2)
         v = self.i.payload
         mag = Signal(n)                 # |v| <= 2**(n-1) fits n unsigned bits
         m.d.comb += mag.eq(Mux(v < 0, -v, v))
+        return mag, norm
 
-        if self._architecture == "parallel":
-            # Two stages: the magnitude and its leading zeros, then the shift and the
-            # rounding (in one stage, the whole chain was the system's critical path).
-            advance = stall_pipeline(m, self.i, self.o, latency=self.PARALLEL_LATENCY)
-            s1_mag, s1_sign = Signal(n), Signal()
-            s1_lz = Signal(range(n + 1))
-            lz = _leading_zeros(m, mag)
-            with m.If(advance):
-                m.d.sync += [s1_mag.eq(mag), s1_sign.eq(v < 0), s1_lz.eq(lz)]
-            m.d.comb += [norm.eq((s1_mag << s1_lz) << (top - n)),
-                         exp.eq((n - 1 - fixed.frac_bits + fmt.bias) - s1_lz)]
-            _round_pack(m, fmt, result, sign=s1_sign, exp=exp, mant=norm[top - p:],
-                        guard=norm[top - p - 1], sticky=_any(norm[:top - p - 1]),
-                        zero=s1_mag == 0)
-            with m.If(advance):
-                m.d.sync += self.o.payload.eq(result)
-            return m
-
-        # Iterative: the same normalisation, one place per cycle.
-        shifts = Signal(range(n + 1))
-        sign, zero = Signal(), Signal()
-        m.d.comb += exp.eq((n - 1 - fixed.frac_bits + fmt.bias) - shifts)
+    def _round(self, m, norm, shifts, *, sign, zero):
+        """The result for ``norm``, the magnitude shifted left by ``shifts`` places."""
+        fmt, fixed = self._fmt, self._fixed
+        p, top = fmt.man_bits, len(norm)
+        exp = Signal(signed(max(bits_for(fixed.width + fmt.bias), fmt.exp_bits) + 2))
+        result = Signal(result_layout(fmt))
+        m.d.comb += exp.eq((fixed.width - 1 - fixed.frac_bits + fmt.bias) - shifts)
         _round_pack(m, fmt, result, sign=sign, exp=exp, mant=norm[top - p:],
                     guard=norm[top - p - 1], sticky=_any(norm[:top - p - 1]), zero=zero)
+        return result
+
+
+class ParallelFixedToFloat(FixedToFloatBase):
+    """Fixed-to-float converter normalising with a leading-zero count and a barrel shifter:
+    latency exactly 2 (the count, then the shift and the rounding), one conversion per cycle.
+    Parameters and members as for :class:`FixedToFloatBase`.
+    """
+    latency = Latency(2)
+    pipelined = True
+
+    def elaborate(self, platform):
+        m = Module()
+        n = self._fixed.width
+        mag, norm = self._magnitude(m)
+        # Two stages: the magnitude and its leading zeros, then the shift and the rounding (in
+        # one stage, the whole chain was the system's critical path).
+        advance = stall_pipeline(m, self.i, self.o, latency=self.latency.cycles)
+        s1_mag, s1_sign = Signal(n), Signal()
+        s1_lz = Signal(range(n + 1))
+        lz = _leading_zeros(m, mag)
+        with m.If(advance):
+            m.d.sync += [s1_mag.eq(mag), s1_sign.eq(self.i.payload < 0), s1_lz.eq(lz)]
+        m.d.comb += norm.eq((s1_mag << s1_lz) << (len(norm) - n))
+        result = self._round(m, norm, s1_lz, sign=s1_sign, zero=s1_mag == 0)
+        with m.If(advance):
+            m.d.sync += self.o.payload.eq(result)
+        return m
+
+
+class IterativeFixedToFloat(FixedToFloatBase):
+    """Fixed-to-float converter of minimal area: it shifts the magnitude left one place per
+    cycle until its leading one is at the top. Latency ``lz + 2`` for a value with ``lz``
+    leading zeros in ``fixed.width`` bits (2 for zero); :attr:`latency` is the bound
+    ``fixed.width + 1``. One conversion at a time. Parameters and members as for
+    :class:`FixedToFloatBase`.
+    """
+    pipelined = False
+
+    @property
+    def latency(self):
+        return Latency(self._fixed.width + 1, exact=False)
+
+    def elaborate(self, platform):
+        m = Module()
+        n = self._fixed.width
+        mag, norm = self._magnitude(m)
+        shifts = Signal(range(n + 1))
+        sign, zero = Signal(), Signal()
+        result = self._round(m, norm, shifts, sign=sign, zero=zero)
+        top = len(norm)
         with m.FSM():
             with m.State("IDLE"):
                 m.d.comb += self.i.ready.eq(1)
                 with m.If(self.i.valid):
-                    m.d.sync += [norm.eq(mag << (top - n)), shifts.eq(0), sign.eq(v < 0),
-                                 zero.eq(mag == 0)]
+                    m.d.sync += [norm.eq(mag << (top - n)), shifts.eq(0),
+                                 sign.eq(self.i.payload < 0), zero.eq(mag == 0)]
                     m.next = "SHIFT"
             with m.State("SHIFT"):
                 with m.If(zero | norm[top - 1]):
@@ -608,16 +637,13 @@ class FixedToFloat(wiring.Component):
         return m
 
 
-class FloatToFixed(wiring.Component):
-    """Converter from float to signed fixed point, rounding by ``fmt.rounding``, saturating.
+class FloatToFixedBase(wiring.Component):
+    """Converter from float to signed fixed point, rounding by ``fmt.rounding``, saturating:
+    the signature and parameters of :class:`ParallelFloatToFixed` and
+    :class:`IterativeFloatToFixed`, which round alike.
 
     A magnitude beyond the fixed range gives the most positive or most negative word and
-    raises ``saturated`` with the result. ``architecture="parallel"`` aligns the mantissa with
-    a barrel shifter: latency 2 (the alignment, then the rounding), one conversion per cycle.
-    ``"iterative"`` (minimal area)
-    shifts it one place per cycle: latency ``shift + 2``, where ``shift``, the alignment,
-    is ``exp - bias + fixed.frac_bits + 2`` clamped to ``0 .. fixed.width + 1``; at most
-    ``fixed.width + 3`` (:attr:`latency`). Both round alike.
+    raises ``saturated`` with the result.
 
     Parameters
     ----------
@@ -625,21 +651,22 @@ class FloatToFixed(wiring.Component):
         Format of the input.
     fixed : FixedFormat
         Format of the result.
-    architecture : str
-        ``"parallel"`` or ``"iterative"``.
 
     Members
     -------
     i : ``In(stream.Signature(fmt.layout))``
     o : ``Out(stream.Signature(StructLayout({"value": signed(fixed.width), "saturated": 1})))``
+
+    Raises
+    ------
+    TypeError
+        If ``fmt`` is not a :class:`FloatFormat` or ``fixed`` not a :class:`FixedFormat`.
     """
-    def __init__(self, fmt, fixed, architecture="parallel"):
+    def __init__(self, fmt, fixed):
         check_float_format(fmt)
         check_fixed_format(fixed)
-        check_choice("architecture", architecture, CONVERTER_ARCHITECTURES)
         self._fmt = fmt
         self._fixed = fixed
-        self._architecture = architecture
         super().__init__({
             "i": In(stream.Signature(fmt.layout)),
             "o": Out(stream.Signature(data.StructLayout({
@@ -654,24 +681,10 @@ class FloatToFixed(wiring.Component):
     def fmt(self):
         return self._fmt
 
-    @property
-    def architecture(self):
-        return self._architecture
-
-    #: Cycles of the parallel architecture.
-    PARALLEL_LATENCY = 2
-
-    @property
-    def latency(self):
-        return self.PARALLEL_LATENCY if self._architecture == "parallel" else \
-            self._fixed.width + 3
-
-    @property
-    def pipelined(self):
-        return self._architecture == "parallel"
-
-    def elaborate(self, platform):
-        m = Module()
+    def _alignment(self, m):
+        """``(sign, mant, shift, too_big, wide)``: the input's sign and significand, the left
+        shift that aligns the significand for rounding unless the value is ``too_big`` for the
+        fixed range, and a register for the aligned significand."""
         fmt, fixed = self._fmt, self._fixed
         p, n = fmt.man_bits, fixed.width
         sign, exp, mant = _unpack(self.i.payload)
@@ -683,36 +696,68 @@ class FloatToFixed(wiring.Component):
         too_big = amount > n + 1
         shift = Mux(amount < 0, 0, Mux(too_big, n + 1, amount[:bits_for(n + 1)]))
         wide = Signal(p + 2 + n)
+        return sign, mant, shift, too_big, wide
+
+    def _round_saturate(self, m, wide, sign, too_big):
+        """The result for ``wide``, the aligned significand (``man_bits + 1`` fraction
+        places)."""
+        fmt, p, n = self._fmt, self._fmt.man_bits, self._fixed.width
         result = Signal(self.o.payload.shape())
+        q = wide[p + 1:]                 # n + 1 bits of integer magnitude
+        guard, sticky = wide[p], _any(wide[:p])
+        if fmt.rounding == "nearest_even":
+            inc = guard & (sticky | q[0])
+        else:
+            inc = Const(0)
+        q_r = Signal(n + 2)
+        m.d.comb += q_r.eq(q + inc)
+        limit = Mux(sign, 1 << (n - 1), (1 << (n - 1)) - 1)
+        saturated = too_big | (q_r > limit)
+        mag = Mux(saturated, limit, q_r)
+        m.d.comb += [result.value.eq(Mux(sign, -mag, mag)), result.saturated.eq(saturated)]
+        return result
+
+
+class ParallelFloatToFixed(FloatToFixedBase):
+    """Float-to-fixed converter aligning the significand with a barrel shifter: latency
+    exactly 2 (the alignment, then the rounding and saturation), one conversion per cycle.
+    Parameters and members as for :class:`FloatToFixedBase`.
+    """
+    latency = Latency(2)
+    pipelined = True
+
+    def elaborate(self, platform):
+        m = Module()
+        sign, mant, shift, too_big, wide = self._alignment(m)
         out_sign, out_big = Signal(), Signal()
+        advance = stall_pipeline(m, self.i, self.o, latency=self.latency.cycles)
+        with m.If(advance):
+            m.d.sync += [wide.eq(mant << shift), out_sign.eq(sign), out_big.eq(too_big)]
+        result = self._round_saturate(m, wide, out_sign, out_big)
+        with m.If(advance):
+            m.d.sync += self.o.payload.eq(result)
+        return m
 
-        def round_saturate(sign, too_big):
-            q = wide[p + 1:]                 # n + 1 bits of integer magnitude
-            guard, sticky = wide[p], _any(wide[:p])
-            if fmt.rounding == "nearest_even":
-                inc = guard & (sticky | q[0])
-            else:
-                inc = Const(0)
-            q_r = Signal(n + 2)
-            m.d.comb += q_r.eq(q + inc)
-            limit = Mux(sign, 1 << (n - 1), (1 << (n - 1)) - 1)
-            saturated = too_big | (q_r > limit)
-            mag = Mux(saturated, limit, q_r)
-            m.d.comb += [result.value.eq(Mux(sign, -mag, mag)), result.saturated.eq(saturated)]
 
-        if self._architecture == "parallel":
-            # Two stages: the alignment, then the rounding and saturation.
-            advance = stall_pipeline(m, self.i, self.o, latency=self.PARALLEL_LATENCY)
-            with m.If(advance):
-                m.d.sync += [wide.eq(mant << shift), out_sign.eq(sign), out_big.eq(too_big)]
-            round_saturate(out_sign, out_big)
-            with m.If(advance):
-                m.d.sync += self.o.payload.eq(result)
-            return m
+class IterativeFloatToFixed(FloatToFixedBase):
+    """Float-to-fixed converter of minimal area: it shifts the significand one place per
+    cycle. Latency ``shift + 2``, where ``shift``, the alignment, is
+    ``exp - bias + fixed.frac_bits + 2`` clamped to ``0 .. fixed.width + 1``;
+    :attr:`latency` is the bound ``fixed.width + 3``. One conversion at a time. Parameters
+    and members as for :class:`FloatToFixedBase`.
+    """
+    pipelined = False
 
-        # Iterative: the same alignment, one place per cycle.
-        left = Signal(range(n + 2))
-        round_saturate(out_sign, out_big)
+    @property
+    def latency(self):
+        return Latency(self._fixed.width + 3, exact=False)
+
+    def elaborate(self, platform):
+        m = Module()
+        sign, mant, shift, too_big, wide = self._alignment(m)
+        out_sign, out_big = Signal(), Signal()
+        left = Signal(range(self._fixed.width + 2))
+        result = self._round_saturate(m, wide, out_sign, out_big)
         with m.FSM():
             with m.State("IDLE"):
                 m.d.comb += self.i.ready.eq(1)
@@ -730,3 +775,11 @@ class FloatToFixed(wiring.Component):
                 with m.If(self.o.ready):
                     m.next = "IDLE"
         return m
+
+
+#: The implementations of each unit, by architecture: an engine picks its units by class, a
+#: test or benchmark can run over every implementation.
+FLOAT_ADD = {"parallel": ParallelFloatAdd, "iterative": IterativeFloatAdd}
+FIXED_TO_FLOAT = {"parallel": ParallelFixedToFloat, "iterative": IterativeFixedToFloat}
+FLOAT_TO_FIXED = {"parallel": ParallelFloatToFixed, "iterative": IterativeFloatToFixed}
+

@@ -3,7 +3,7 @@
 import gc
 import warnings
 
-from amaranth.hdl import UnusedElaboratable
+from amaranth.hdl import Fragment, UnusedElaboratable
 
 
 def rejection(build):
@@ -20,3 +20,10 @@ def rejection(build):
             result = None
         gc.collect()
     return result
+
+
+def elaborated(component):
+    """``component``, elaborated as a conversion would (so its UnusedElaboratable warning is
+    not raised), for a test that reads what it states: its signature, its latency."""
+    Fragment.get(component, None)
+    return component

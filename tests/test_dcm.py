@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from components import rejection
-from hdl.dcm_seq import DCMEngine, AttitudeCore
+from components import rejection, elaborated
+from hdl.dcm_seq import (PaperDCMEngine, MinimalDCMEngine, ARCHITECTURES, dcm_engine,
+                         AttitudeCore)
 from hdl.formats import FloatFormat, FixedFormat
 from sim import attitude
 
@@ -58,7 +59,7 @@ def run_engine(dut, corrected, dt):
             angles = [ctx.get(dut.o.payload.roll), ctx.get(dut.o.payload.pitch),
                       ctx.get(dut.o.payload.yaw)]
             await ctx.tick()
-            matrix = (dut.matrix if dut.architecture == "paper" else dut.register_file)
+            matrix = dut.matrix if isinstance(dut, PaperDCMEngine) else dut.register_file
             out.append(([ctx.get(matrix[k]) for k in range(9)], angles, cycles,
                         ctx.get(dut.overflow)))
 
@@ -81,9 +82,9 @@ def test_engine_matches_the_model(architecture, fmt, n, renormalize):
     b, angle = 9, FixedFormat(2, 14)
     rates, dt = sensor_samples(22.0, n, b)
     corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle, renormalize)
-    dut = DCMEngine(fmt, architecture, angle=angle, renormalize=renormalize,
-                    rate_fixed=attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b),
-                    dt_fixed=attitude.dt_format(DT_WIDTH, TIME_SCALE))
+    dut = dcm_engine(fmt, architecture, angle=angle, renormalize=renormalize,
+                     rate_fixed=attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b),
+                     dt_fixed=attitude.dt_format(DT_WIDTH, TIME_SCALE))
     out = run_engine(dut, corrected, dt)
     assert len(out) == n
     for k, (matrix, got_angles, _, overflow) in enumerate(out):
@@ -92,33 +93,49 @@ def test_engine_matches_the_model(architecture, fmt, n, renormalize):
         assert not overflow
     renormalized = [bool(renormalize) and (k + 1) % renormalize == 0 for k in range(n)]
     plain = [o[2] for o, r in zip(out, renormalized) if not r]
-    extra = [o[2] - dut.latency for o, r in zip(out, renormalized) if r]
-    if architecture == "paper":
-        assert set(plain) == {dut.latency} and dut.latency <= 100   # the issue's bound
-        assert set(extra) <= {dut.renormalization_latency}
+    latency, renormalization = dut.latency.cycles, dut.renormalization_latency.cycles
+    extra = [o[2] - latency for o, r in zip(out, renormalized) if r]
+    # The paper's schedule is fixed; the minimal engine's bit-serial units depend on the data.
+    assert dut.latency.exact == (architecture == "paper")
+    assert dut.renormalization_latency.exact == (architecture == "paper" or not renormalize)
+    if dut.latency.exact:
+        assert set(plain) == {latency} and latency <= 100           # the issue's bound
+        assert set(extra) <= {renormalization}
     else:
-        assert max(plain) <= dut.latency            # data-dependent, within the bounds
-        assert max(extra, default=0) <= dut.renormalization_latency
+        assert max(plain) <= latency                # data-dependent, within the bounds
+        assert max(extra, default=0) <= renormalization
     assert len(extra) == n // renormalize if renormalize else not extra
     print(f"\n[{architecture} DCM, {fmt.describe()}] cycles per update: min {min(plain)}, "
-          f"mean {sum(plain) / len(plain):.0f}, max {max(plain)} (bound {dut.latency})"
-          + (f"; a renormalisation adds up to {max(extra)} (bound "
+          f"mean {sum(plain) / len(plain):.0f}, max {max(plain)} (latency {dut.latency})"
+          + (f"; a renormalisation adds up to {max(extra)} (latency "
              f"{dut.renormalization_latency})" if extra else ""))
 
 
 def test_engine_parameters():
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
-    assert rejection(lambda: DCMEngine(architecture="fast", rate_fixed=rf, dt_fixed=df)) == (
+    assert rejection(lambda: dcm_engine(architecture="fast", rate_fixed=rf, dt_fixed=df)) == (
         ValueError, "architecture must be one of 'paper', 'minimal', not 'fast'")
-    assert rejection(lambda: DCMEngine(architecture="minimal", renormalize=-1, rate_fixed=rf,
-                                       dt_fixed=df)) == (
+    assert rejection(lambda: MinimalDCMEngine(renormalize=-1, rate_fixed=rf, dt_fixed=df)) == (
         ValueError, "renormalize must be an integer between 0 and 65536, not -1")
     # dt shares the rates' converter: with a 4-bit exponent (smallest normal 2**-6) a 3 ms
     # tick of 2**-10 s cannot be a normal number.
-    assert rejection(lambda: DCMEngine(FloatFormat(4, 12), rate_fixed=rf, dt_fixed=df)) == (
+    assert rejection(lambda: PaperDCMEngine(FloatFormat(4, 12), rate_fixed=rf, dt_fixed=df)) == (
         ValueError, "dt_fixed Q9.10 cannot share the converter of rate_fixed Q6.25 in "
                     "float(e4, m12, nearest_even): dt must fit below the rates' sign bit and "
                     "every dt be a normal number")
+
+
+def test_engines_share_a_signature():
+    rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
+    paper, minimal = (elaborated(dcm_engine(FloatFormat(), a, rate_fixed=rf, dt_fixed=df))
+                      for a in ARCHITECTURES)
+    assert (type(paper), type(minimal)) == (PaperDCMEngine, MinimalDCMEngine)
+    # The paper's engine shows its matrix registers besides; the minimal one keeps the matrix
+    # in its register file, which only it has.
+    assert {**minimal.signature.members, "matrix": paper.signature.members["matrix"]} \
+        == dict(paper.signature.members)
+    assert hasattr(minimal, "register_file") and not hasattr(paper, "register_file")
+    assert str(paper.latency) == "97" and str(minimal.latency).startswith("<= ")
 
 
 @pytest.mark.parametrize("architecture, n, spacing", [("paper", 300, 100), ("minimal", 60, 1700)])

@@ -4,10 +4,11 @@ latency, handshake, parameter errors."""
 import numpy as np
 import pytest
 
-from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFloat,
-                        FloatToFixed, ADD_ARCHITECTURES, CONVERTER_ARCHITECTURES)
+from hdl.fpmath import (FloatFormat, FixedFormat, Latency, FloatMul, ParallelFloatAdd,
+                        IterativeFloatAdd, ParallelFixedToFloat, IterativeFixedToFloat,
+                        ParallelFloatToFixed, FLOAT_ADD, FIXED_TO_FLOAT, FLOAT_TO_FIXED)
 from sim import fpmodel
-from components import rejection
+from components import rejection, elaborated
 from streams import run_stream
 from vectors import (corner_pairs, random_pairs, word, pack_operands, pack_results,
                      model_add)
@@ -39,21 +40,21 @@ def _mismatches(got, want, a, b):
 
 
 @pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
-@pytest.mark.parametrize("arch", ADD_ARCHITECTURES)
+@pytest.mark.parametrize("arch", FLOAT_ADD)
 def test_add_matches_model(fmt, arch):
     # The iterative adder takes ~25 cycles an operation in pysim: a quarter of the random
     # pairs (every corner stays; its Verilog runs 20 000 more in Icarus, test_verilog.py).
     n = N_RANDOM if arch == "parallel" else N_RANDOM // 4
     a, b, sub = _vectors(fmt, seed=fmt.width + len(arch), n=n)
-    dut = FloatAdd(fmt, arch)
+    dut = FLOAT_ADD[arch](fmt)
     run = run_stream(dut, pack_operands(fmt, a, b, sub), vcd_name=f"add_{arch}_{fmt.width}")
     want = pack_results(fmt, *model_add(fmt, a, b, sub))
     first, count = _mismatches(run.outputs, want, a, b)
     assert count == 0, f"{count} mismatches, first: {first}"
-    if dut.pipelined:
-        assert set(run.latencies) == {dut.latency}
+    if dut.latency.exact:
+        assert set(run.latencies) == {dut.latency.cycles}
     else:
-        assert fmt.man_bits + 6 <= min(run.latencies) and max(run.latencies) <= dut.latency
+        assert fmt.man_bits + 6 <= min(run.latencies) <= max(run.latencies) <= dut.latency.cycles
 
 
 @pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
@@ -64,7 +65,7 @@ def test_mul_matches_model(fmt):
     want = pack_results(fmt, *fpmodel.mul(fmt, a, b, flags=True))
     first, count = _mismatches(run.outputs, want, a, b)
     assert count == 0, f"{count} mismatches, first: {first}"
-    assert set(run.latencies) == {dut.latency} == {2}
+    assert set(run.latencies) == {dut.latency.cycles} == {2} and dut.latency.exact
 
 
 def test_iterative_latency_table():
@@ -88,14 +89,13 @@ def test_iterative_latency_table():
         (one, half_ulp, 0, 18 + W + 4 + 2),                       # tie, to even: down
         (ulp1, half_ulp, 0, 18 + W + 4 + 2 + rnd),                # tie, to even: up
     ]
-    dut = FloatAdd(fmt, "iterative")
+    dut = IterativeFloatAdd(fmt)
     run = run_stream(dut, pack_operands(fmt, *zip(*[c[:3] for c in cases])))
     assert run.latencies == [c[3] for c in cases]
-    assert max(c[3] for c in cases) <= dut.latency == 6 * W + 8
+    assert max(c[3] for c in cases) <= dut.latency.cycles == 6 * W + 8
 
 
-UNITS = [("add_parallel", lambda f: FloatAdd(f, "parallel")),
-         ("add_iterative", lambda f: FloatAdd(f, "iterative")),
+UNITS = [("add_parallel", ParallelFloatAdd), ("add_iterative", IterativeFloatAdd),
          ("mul", FloatMul)]
 
 
@@ -116,13 +116,13 @@ def test_pipelined_units_take_one_operation_per_cycle(name, build):
     a, b, sub = _vectors(fmt, seed=8, n=500)
     dut = build(fmt)
     run = run_stream(dut, pack_operands(fmt, a, b, sub))
-    assert run.cycles == len(a) + dut.latency
+    assert run.cycles == len(a) + dut.latency.cycles
 
 
 def test_iterative_holds_its_result_until_taken():
     fmt = FloatFormat(4, 8)
     a, b, sub = _vectors(fmt, seed=9, n=300)
-    dut = FloatAdd(fmt, "iterative")
+    dut = IterativeFloatAdd(fmt)
     run = run_stream(dut, pack_operands(fmt, a, b, sub), ready_prob=0.1, seed=1)
     assert run.outputs == pack_results(fmt, *model_add(fmt, a, b, sub))
 
@@ -148,19 +148,19 @@ def _fixed_vectors(fixed, rng, n):
 def test_fixed_to_float_matches_model(fmt, fixed):
     rng = np.random.default_rng(fixed.width)
     ints = _fixed_vectors(fixed, rng, N_RANDOM)
-    dut = FixedToFloat(fixed, fmt)
+    dut = ParallelFixedToFloat(fixed, fmt)
     run = run_stream(dut, [int(v) & ((1 << fixed.width) - 1) for v in ints])
     want = pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
     first, count = _mismatches(run.outputs, want, ints, ints)
     assert count == 0, f"{count} mismatches, first: {first}"
-    assert set(run.latencies) == {dut.latency} == {2}
+    assert set(run.latencies) == {dut.latency.cycles} == {2} and dut.latency.exact
 
 
 @pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
 def test_iterative_fixed_to_float_matches_model(fmt, fixed):
     rng = np.random.default_rng(fixed.width + 2)
     ints = _fixed_vectors(fixed, rng, N_RANDOM // 4)
-    dut = FixedToFloat(fixed, fmt, "iterative")
+    dut = IterativeFixedToFloat(fixed, fmt)
     run = run_stream(dut, [int(v) & ((1 << fixed.width) - 1) for v in ints], valid_prob=0.7,
                      ready_prob=0.6, seed=5)
     want = pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
@@ -169,11 +169,11 @@ def test_iterative_fixed_to_float_matches_model(fmt, fixed):
     # One place per cycle: the leading zeros of |v| in fixed.width bits, plus 2.
     lz = [fixed.width - abs(int(v)).bit_length() if v else 0 for v in ints]
     assert run.latencies == [z + 2 for z in lz]
-    assert max(run.latencies) <= dut.latency == fixed.width + 1
+    assert max(run.latencies) <= dut.latency.cycles == fixed.width + 1
 
 
 @pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
-@pytest.mark.parametrize("arch", CONVERTER_ARCHITECTURES)
+@pytest.mark.parametrize("arch", FLOAT_TO_FIXED)
 def test_float_to_fixed_matches_model(fmt, fixed, arch):
     rng = np.random.default_rng(fixed.width + 1)
     corners = [w for c in corner_pairs(fmt) for w in c[1:]]
@@ -186,7 +186,7 @@ def test_float_to_fixed_matches_model(fmt, fixed, arch):
     words = np.array(corners + near + uniform, np.uint64)
     if arch == "iterative":
         words = words[::4]                          # pysim time: one shift per cycle
-    dut = FloatToFixed(fmt, fixed, arch)
+    dut = FLOAT_TO_FIXED[arch](fmt, fixed)
     run = run_stream(dut, [int(w) for w in words], ready_prob=0.7 if arch == "iterative" else 1)
     values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
     want = [(int(v) & ((1 << fixed.width) - 1)) | int(s) << fixed.width
@@ -195,14 +195,14 @@ def test_float_to_fixed_matches_model(fmt, fixed, arch):
     assert count == 0, f"{count} mismatches, first: {first}"
     # Saturation must have been exercised wherever the float range exceeds the fixed one.
     assert saturated.any() == (fmt.max_value > fixed.max_int / 2 ** fixed.frac_bits)
-    if arch == "parallel":
-        assert set(run.latencies) == {dut.latency} == {2}
+    if dut.latency.exact:
+        assert set(run.latencies) == {dut.latency.cycles} == {2}
     else:
         # The alignment from the exponent field alone, one place per cycle, plus 2.
         exp = (words.astype(np.int64) >> fmt.frac_bits) & fmt.max_exp
         shift = np.clip(exp - fmt.bias + fixed.frac_bits + 2, 0, fixed.width + 1)
         assert run.latencies == (shift + 2).tolist()
-        assert max(run.latencies) <= dut.latency == fixed.width + 3
+        assert max(run.latencies) <= dut.latency.cycles == fixed.width + 3
 
 
 def test_parallel_converters_under_backpressure():
@@ -211,28 +211,45 @@ def test_parallel_converters_under_backpressure():
     fmt, fixed = FloatFormat(6, 18), FixedFormat(4, 28)
     rng = np.random.default_rng(31)
     ints = _fixed_vectors(fixed, rng, 1500)
-    run = run_stream(FixedToFloat(fixed, fmt), [int(v) & ((1 << fixed.width) - 1)
-                                                for v in ints],
+    run = run_stream(ParallelFixedToFloat(fixed, fmt), [int(v) & ((1 << fixed.width) - 1)
+                                                        for v in ints],
                      valid_prob=0.5, ready_prob=0.4, seed=6)
     assert run.outputs == pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
     words = rng.integers(0, 1 << fmt.width, 1500, dtype=np.uint64)
-    run = run_stream(FloatToFixed(fmt, fixed), [int(w) for w in words], valid_prob=0.5,
-                     ready_prob=0.4, seed=7)
+    run = run_stream(ParallelFloatToFixed(fmt, fixed), [int(w) for w in words],
+                     valid_prob=0.5, ready_prob=0.4, seed=7)
     values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
     assert run.outputs == [(int(v) & ((1 << fixed.width) - 1)) | int(s) << fixed.width
                            for v, s in zip(values, saturated)]
 
 
+@pytest.mark.parametrize("implementations, args", [
+    (FLOAT_ADD, (FloatFormat(6, 18),)),
+    (FIXED_TO_FLOAT, (FixedFormat(16, 0), FloatFormat(6, 18))),
+    (FLOAT_TO_FIXED, (FloatFormat(6, 18), FixedFormat(2, 14))),
+], ids=["add", "fixed_to_float", "float_to_fixed"])
+def test_implementations_share_a_signature(implementations, args):
+    parallel, iterative = (elaborated(implementations[a](*args))
+                           for a in ("parallel", "iterative"))
+    assert parallel.signature == iterative.signature
+    # The pipelined implementation's latency is exact, the bit-serial one's a bound.
+    assert parallel.pipelined and parallel.latency.exact
+    assert not iterative.pipelined and not iterative.latency.exact
+
+
+def test_latency_prints_exact_or_bound():
+    fmt = FloatFormat(6, 18)
+    assert elaborated(ParallelFloatAdd(fmt)).latency == Latency(3)
+    assert elaborated(IterativeFloatAdd(fmt)).latency == Latency(6 * 21 + 8, exact=False)
+    assert (str(Latency(3)), str(Latency(134, exact=False))) == ("3", "<= 134")
+
+
 def test_parameter_errors():
-    assert rejection(lambda: FloatAdd(FloatFormat(), "serial")) == (
-        ValueError, "architecture must be one of 'parallel', 'iterative', not 'serial'")
+    assert rejection(lambda: ParallelFloatAdd((6, 18))) == (
+        TypeError, "fmt must be a FloatFormat, not (6, 18)")
     assert rejection(lambda: FloatMul((6, 18))) == (
         TypeError, "fmt must be a FloatFormat, not (6, 18)")
-    assert rejection(lambda: FixedToFloat(16, FloatFormat())) == (
+    assert rejection(lambda: IterativeFixedToFloat(16, FloatFormat())) == (
         TypeError, "fixed must be a FixedFormat, not 16")
-    assert rejection(lambda: FixedToFloat(FixedFormat(4, 4), FloatFormat(), "serial")) == (
-        ValueError, "architecture must be one of 'parallel', 'iterative', not 'serial'")
-    assert rejection(lambda: FloatToFixed(FloatFormat(), FixedFormat(2, 14), "fast")) == (
-        ValueError, "architecture must be one of 'parallel', 'iterative', not 'fast'")
-    assert rejection(lambda: FloatToFixed("float", FixedFormat(2, 14))) == (
+    assert rejection(lambda: ParallelFloatToFixed("float", FixedFormat(2, 14))) == (
         TypeError, "fmt must be a FloatFormat, not 'float'")

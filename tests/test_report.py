@@ -8,7 +8,9 @@ import pytest
 from gyrostab import cli
 from gyrostab.blocks import BLOCKS, GROUPS, Group, block_by_name
 from gyrostab.report import (count_resources, run_report, write_report, readme_table,
-                             README_BEGIN, README_END, update_readme, _groups)
+                             README_BEGIN, README_END, update_readme, _groups, _latency)
+from hdl.fpmath import Latency
+from components import elaborated
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -81,6 +83,24 @@ def test_readme_table_is_the_reports(report):
     table = text.split(README_BEGIN, 1)[1].split(README_END, 1)[0].strip()
     assert table == readme_table(report).strip(), \
         "README results are stale: run `gyrostab report --readme README.md`"
+
+
+def test_readme_table_prints_exact_latencies_and_bounds():
+    def entry(title, cycles, exact):
+        return {"title": title, "slices": 1, "cells": {"mult18": 0, "bram": 0}, "paper": None,
+                "target": None, "latency_cycles": cycles, "latency_exact": exact}
+    table = readme_table({"blocks": [entry("exact", 97, True), entry("bound", 2717, False),
+                                     entry("none", None, None)]})
+    assert table.splitlines()[2:] == ["| exact | 1 | 0 | 0 | 97 |  |  |",
+                                      "| bound | 1 | 0 | 0 | <= 2717 |  |  |",
+                                      "| none | 1 | 0 | 0 |  |  |  |"]
+
+
+def test_latencies_reach_the_report():
+    # An exact latency, a bound, and a plain number of cycles (exact).
+    assert [_latency(elaborated(block_by_name(name).build())) for name in
+            ("dcm_paper", "dcm_minimal", "control_law", "uart_rx")] == [
+        Latency(97), Latency(2717, exact=False), Latency(70), None]
 
 
 def test_update_readme_needs_markers(tmp_path):

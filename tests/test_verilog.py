@@ -11,10 +11,10 @@ import pytest
 
 from gyrostab.blocks import BLOCKS
 from gyrostab.verilog import convert, emit_verilog
-from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFloat,
-                        FloatToFixed)
+from hdl.fpmath import (FloatFormat, FixedFormat, ParallelFloatAdd, IterativeFloatAdd, FloatMul,
+                        ParallelFixedToFloat, ParallelFloatToFixed)
 from hdl.uart_gx1 import GX1Link
-from hdl.dcm_seq import DCMEngine
+from hdl.dcm_seq import dcm_engine
 from linkrun import BAUD, CLK, run_link, run_cycles, random_rates
 from sim import attitude, fpmodel
 from sim.gx1 import GX1Emulator, FaultInjector, FAULT_KINDS
@@ -98,8 +98,7 @@ def _icarus_run(component, inputs, in_width, out_width, workdir):
     return [int(line, 16) for line in (workdir / "out.hex").read_text().split()]
 
 
-UNITS = [("add_parallel", lambda f: FloatAdd(f, "parallel")),
-         ("add_iterative", lambda f: FloatAdd(f, "iterative")),
+UNITS = [("add_parallel", ParallelFloatAdd), ("add_iterative", IterativeFloatAdd),
          ("mul", FloatMul)]
 
 
@@ -130,14 +129,14 @@ def test_icarus_converters_match_model(tmp_path):
     ints[:2] = fixed.min_int, fixed.max_int
     n = fixed.width
     (tmp_path / "to_float").mkdir()
-    got = _icarus_run(FixedToFloat(fixed, fmt), [int(v) & ((1 << n) - 1) for v in ints],
+    got = _icarus_run(ParallelFixedToFloat(fixed, fmt), [int(v) & ((1 << n) - 1) for v in ints],
                       n, fmt.width + 2, tmp_path / "to_float")
     assert got == pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
 
     words = rng.integers(0, 1 << fmt.width, 20_000, dtype=np.uint64)
     (tmp_path / "to_fixed").mkdir()
-    got = _icarus_run(FloatToFixed(fmt, fixed), [int(w) for w in words], fmt.width, n + 1,
-                      tmp_path / "to_fixed")
+    got = _icarus_run(ParallelFloatToFixed(fmt, fixed), [int(w) for w in words], fmt.width,
+                      n + 1, tmp_path / "to_fixed")
     values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
     assert saturated.any()
     assert got == [(int(v) & ((1 << n) - 1)) | int(s) << n for v, s in zip(values, saturated)]
@@ -274,8 +273,8 @@ def test_icarus_dcm_matches_the_model(architecture, tmp_path):
     corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle, every)
     rf = attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b)
     df = attitude.dt_format(DT_WIDTH, TIME_SCALE)
-    dut = DCMEngine(fmt, architecture, rate_fixed=rf, dt_fixed=df, angle=angle,
-                    renormalize=every)
+    dut = dcm_engine(fmt, architecture, rate_fixed=rf, dt_fixed=df, angle=angle,
+                     renormalize=every)
     (tmp_path / "dut.v").write_text(convert(dut, name="dut"))
     w = fmt.width
     if architecture == "paper":
