@@ -41,7 +41,7 @@ bound of its ``latency``; a renormalisation adds about 1300 more.
 
 from fractions import Fraction
 
-from amaranth.hdl import Module, Signal, Const, Mux, Value, signed
+from amaranth.hdl import Module, Signal, Const, Mux, Array, Value, signed
 from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
@@ -404,7 +404,7 @@ class PaperDCMEngine(DCMEngineBase):
         ]
 
         def select(entries):
-            return Mux(col == 0, entries[0], Mux(col == 1, entries[1], entries[2]))
+            return Array(entries)[col]
 
         with m.FSM():
             with m.State("IDLE"):
@@ -418,9 +418,7 @@ class PaperDCMEngine(DCMEngineBase):
                 # The three rates, then dt, through one converter.
                 m.d.comb += [
                     cvt.i.valid.eq(issued != 4),
-                    cvt.i.payload.eq(Mux(issued == 0, rates[0],
-                                         Mux(issued == 1, rates[1],
-                                             Mux(issued == 2, rates[2], self._dt_input(dt))))),
+                    cvt.i.payload.eq(Array([*rates, self._dt_input(dt)])[issued]),
                     cvt.o.ready.eq(1),
                 ]
                 with m.If(cvt.i.valid & cvt.i.ready):
@@ -520,8 +518,7 @@ class PaperDCMEngine(DCMEngineBase):
                 sources = [c[7], neg(c[6]), c[3]]
                 m.d.comb += [
                     to_fixed.i.valid.eq(issued != 3),
-                    to_fixed.i.payload.eq(Mux(issued == 0, sources[0],
-                                              Mux(issued == 1, sources[1], sources[2]))),
+                    to_fixed.i.payload.eq(Array(sources)[issued]),
                     to_fixed.o.ready.eq(1),
                 ]
                 with m.If(to_fixed.i.valid & to_fixed.i.ready):
@@ -663,8 +660,7 @@ class MinimalDCMEngine(DCMEngineBase):
             fetch.addr.eq(pc), read_a.addr.eq(ins.a), read_b.addr.eq(ins.b),
             a.eq(read_a.data ^ Mux(ins.neg, sign_bit, 0)),
             write.addr.eq(ins.dst),
-            cvt.i.payload.eq(Mux(ins.op == Op.CVT_DT, self._dt_input(dt),
-                                 Mux(ins.k == 0, rates[0], Mux(ins.k == 1, rates[1], rates[2])))),
+            cvt.i.payload.eq(Mux(ins.op == Op.CVT_DT, self._dt_input(dt), Array(rates)[ins.k])),
             mul.i.payload.a.eq(a), mul.i.payload.b.eq(read_b.data),
             add.i.payload.a.eq(a), add.i.payload.b.eq(read_b.data),
             add.i.payload.sub.eq(ins.op == Op.SUB),

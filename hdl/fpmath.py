@@ -47,7 +47,7 @@ from .pipeline import stall_pipeline
 
 __all__ = [
     "FloatFormat", "FixedFormat", "ROUNDING_MODES",
-    "Latency", "operands_layout", "result_layout",
+    "Latency", "operands_layout", "result_layout", "FloatOperation",
     "FloatAddBase", "ParallelFloatAdd", "IterativeFloatAdd", "FloatMul",
     "FixedToFloatBase", "ParallelFixedToFloat", "IterativeFixedToFloat",
     "FloatToFixedBase", "ParallelFloatToFixed", "IterativeFloatToFixed",
@@ -145,7 +145,23 @@ def _leading_zeros(m, value):
     return count
 
 
-class FloatAddBase(wiring.Component):
+class FloatOperation(wiring.Component):
+    """A unit on two floats of ``fmt``: the sink ``i`` of :func:`operands_layout`, the source
+    ``o`` of :func:`result_layout` (the float adders' and the multiplier's signature)."""
+    def __init__(self, fmt=FloatFormat()):
+        check_float_format(fmt)
+        self._fmt = fmt
+        super().__init__({
+            "i": In(stream.Signature(operands_layout(fmt))),
+            "o": Out(stream.Signature(result_layout(fmt))),
+        })
+
+    @property
+    def fmt(self):
+        return self._fmt
+
+
+class FloatAddBase(FloatOperation):
     """Float adder/subtractor, ``o = round(a + b)`` or ``round(a - b)`` when ``i.sub``: the
     signature and parameters of :class:`ParallelFloatAdd` and :class:`IterativeFloatAdd`.
 
@@ -166,17 +182,6 @@ class FloatAddBase(wiring.Component):
     TypeError
         If ``fmt`` is not a :class:`FloatFormat`.
     """
-    def __init__(self, fmt=FloatFormat()):
-        check_float_format(fmt)
-        self._fmt = fmt
-        super().__init__({
-            "i": In(stream.Signature(operands_layout(fmt))),
-            "o": Out(stream.Signature(result_layout(fmt))),
-        })
-
-    @property
-    def fmt(self):
-        return self._fmt
 
 
 class ParallelFloatAdd(FloatAddBase):
@@ -431,7 +436,7 @@ class IterativeFloatAdd(FloatAddBase):
         return m
 
 
-class FloatMul(wiring.Component):
+class FloatMul(FloatOperation):
     """Float multiplier, ``o = round(a * b)``, latency 2, one operation per cycle.
 
     The significand product is formed as
@@ -454,17 +459,6 @@ class FloatMul(wiring.Component):
     latency = Latency(2)
     pipelined = True
 
-    def __init__(self, fmt=FloatFormat()):
-        check_float_format(fmt)
-        self._fmt = fmt
-        super().__init__({
-            "i": In(stream.Signature(operands_layout(fmt))),
-            "o": Out(stream.Signature(result_layout(fmt))),
-        })
-
-    @property
-    def fmt(self):
-        return self._fmt
 
     def elaborate(self, platform):
         m = Module()
