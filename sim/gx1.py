@@ -12,11 +12,13 @@ error and the checksum matches. Otherwise it counts the rejection and resumes th
 the byte after the rejected header, so that a good packet starting inside a bad one is found.
 The encoder and the parser are written from the protocol, not from the gateware.
 
-:class:`GX1Emulator` is the sensor itself, for tests and co-simulation: pysim processes on the
+:class:`GX1Emulator` is the sensor itself, for tests and co-simulation: two processes on the
 gateware's UART pins that wait for the continuous-mode command, reply, and stream packets at a
 configurable rate from a rate source, through a :class:`FaultInjector` (bit flips, dropped
-bytes, inserted bytes, garbage bursts, framing errors, silence). It logs everything it put on
-the wire, so a test can account for every byte.
+bytes, inserted bytes, garbage bursts, framing errors, silence). The processes are generators
+that know no simulator: :meth:`GX1Emulator.add_to` runs them in pysim, and any simulator that
+can be stepped from Python can run them too. It logs everything it put on the wire, so a test
+can account for every byte.
 """
 
 import math
@@ -289,7 +291,8 @@ def _rate_counts(rates, gain_scale):
 
 
 class GX1Emulator:
-    """The 3DM-GX1 on a gateware's UART pins, as two pysim processes.
+    """The 3DM-GX1 on a gateware's UART pins, as two processes (:meth:`streamer`,
+    :meth:`listener`; :meth:`add_to` runs them in pysim).
 
     A listener decodes the gateware's TX line (8N1, mid-bit samples) and recognises
     :func:`continuous_command`. A streamer then sends :func:`encode_reply` (unless ``reply``
@@ -380,37 +383,115 @@ class GX1Emulator:
         pin) and listens on ``tx`` (its transmit pin). ``clock_period`` must be the period
         of the simulation's clock (``sim.add_clock(clock_period)``, whose default phase puts
         the edges half a period from whole multiples of it)."""
-        self._clock_period = clock_period
-        sim.add_process(self._stream(rx))
-        sim.add_process(self._listen(tx))
+        sim.add_process(self._pysim_streamer(rx, clock_period))
+        sim.add_process(self._pysim_listener(tx, clock_period))
 
-    # Both processes wait with delays, not clock ticks (a delay is one simulator event, a tick
-    # loop one per cycle), at whole cycles from t = 0, which lies half a period from the
-    # clock's edges: no wait ends on an edge. The streamer keeps an exact schedule in cycles
-    # (a Fraction) and waits to the nearest cycle of it, so the bit rate has no drift.
-    async def _wait_until(self, ctx, when):
+    # The emulator is two generators that know nothing of the simulator running them, so
+    # that pysim (add_to) and a compiled model stepped from Python run the same sensor.
+    #
+    # streamer() yields ``cycle``: "resume me at whole cycle ``cycle``". Before each yield it
+    # has appended to rx_edges the levels to put on the line up to then (a packet's bits at
+    # once: nothing is decided while it is on the wire).
+    #
+    # listener() yields None: "resume me at the next falling edge on tx" (the first edge
+    # after its last sample), then offsets ``k``: "send me tx's level after the clock edge
+    # ``k`` cycles after that one", which is sampled at whole cycle ``edge + k + 1``.
+    #
+    # Where the listener samples at the cycle the streamer resumes at, the sample comes
+    # first, so that what the streamer decides never depends on the order in which a
+    # simulator runs two processes woken at the same time.
+
+    def streamer(self):
+        """The sending process (see the comment above)."""
+        self._drive(1)
+        slot = None                 # next packet's slot time, in cycles; None: idle
+        while not self._stopped():
+            if self._pending is not None:
+                self._command, self._pending = self._pending, None
+                if self._reply:
+                    ticks = math.floor(self._now / self._clk / self._tick_period)
+                    seg = Segment("reply", round(self._now))
+                    seg.wire = [(b, False) for b in
+                                encode_reply(self._command, ticks % (1 << 16))]
+                    self.log.append(seg)
+                    yield from self._send(seg.wire)
+                slot = max(slot or self._now, self._now)
+            if slot is None:        # idle: look for a command every bit time
+                yield from self._wait_until(self._now + self._bit)
+                continue
+            yield from self._wait_until(max(slot, self._now))
+            if self._pending is not None or self._stopped():
+                continue            # answer first, then this slot's packet
+            fault = self._faults.draw() if self._faults else None
+            if fault == "silence":
+                self.log.append(Segment("silence", round(self._now), fault=fault))
+                self._deaf = True
+                yield from self._wait_until(self._now + self._faults.silence * self._clk)
+                self._deaf = False
+                while slot <= self._now:
+                    slot += self._period
+                continue
+            packet, clipped = self._packet(slot)
+            seg = Segment("packet", round(self._now), packet=packet, fault=fault,
+                          saturated=clipped)
+            seg.wire = (self._faults.apply(fault, encode_packet(packet)) if self._faults
+                        else [(b, False) for b in encode_packet(packet)])
+            self.log.append(seg)
+            yield from self._send(seg.wire)
+            slot += self._period
+
+    def listener(self):
+        """The listening process (see the comment above). The command arrives from the
+        gateware's registered TX: its edges fall on clock edges, so sampling at whole cycles
+        from the start edge is exact."""
+        matched = 0                 # bytes of 0x10 0x00 <command> seen so far
+        while True:
+            yield None
+            byte = yield from self._receive_byte()
+            if byte is None:
+                continue
+            if matched == 2 and byte in VECTOR_COMMANDS:
+                self.commands.append((byte, len(self.log), self._deaf))
+                if not self._deaf:
+                    self._pending = byte
+                matched = 0
+            elif matched < 2 and byte == (CONTINUOUS_MODE, CONTINUOUS_CONFIRM)[matched]:
+                matched += 1
+            else:
+                # Not a command: the bytes matched so far were stray, unless this one
+                # starts a new command.
+                restart = byte == CONTINUOUS_MODE
+                self.stray_bytes += matched + (not restart)
+                matched = int(restart)
+
+    # The streamer keeps an exact schedule in cycles (a Fraction) and waits to the nearest
+    # cycle of it, so the bit rate has no drift.
+    def _advance(self, when):
         self._now = when
-        cycles = round(when) - self._cycle
-        if cycles > 0:
-            self._cycle += cycles
-            await ctx.delay(cycles * self._clock_period)
+        self._cycle = max(self._cycle, round(when))
+
+    def _wait_until(self, when):
+        before = self._cycle
+        self._advance(when)
+        if self._cycle > before:
+            yield self._cycle
 
     def _stopped(self):
         return self._stop is not None and self._now >= self._stop
 
-    def _drive(self, ctx, rx, level):
+    def _drive(self, level):
         if not self.rx_edges or self.rx_edges[-1][1] != level:
             self.rx_edges.append((self._cycle, level))
-        ctx.set(rx, level)
 
-    async def _send(self, ctx, rx, wire):
+    def _send(self, wire):
         for byte, frame_error in wire:
-            for level in [0] + [byte >> k & 1 for k in range(8)] + [int(not frame_error)]:
-                self._drive(ctx, rx, level)
-                await self._wait_until(ctx, self._now + self._bit)
-            if frame_error:             # back to idle for a bit, so the next start is clean
-                self._drive(ctx, rx, 1)
-                await self._wait_until(ctx, self._now + self._bit)
+            # Start bit, data LSB first, stop bit; after a framing error, back to idle for a
+            # bit, so that the next start is clean.
+            levels = [0] + [byte >> k & 1 for k in range(8)] + [int(not frame_error)]
+            for level in levels + [1] * frame_error:
+                self._drive(level)
+                self._advance(self._now + self._bit)
+        yield self._cycle
 
     def _packet(self, slot):
         t = slot / self._clk
@@ -418,54 +499,12 @@ class GX1Emulator:
         ticks = math.floor(t / self._tick_period) % (1 << 16)
         return Packet(self._command, self._mag, self._accel, counts, ticks), clipped
 
-    def _stream(self, rx):
-        async def process(ctx):
-            self._drive(ctx, rx, 1)
-            slot = None                 # next packet's slot time, in cycles; None: idle
-            while not self._stopped():
-                if self._pending is not None:
-                    self._command, self._pending = self._pending, None
-                    if self._reply:
-                        ticks = math.floor(self._now / self._clk / self._tick_period)
-                        seg = Segment("reply", round(self._now))
-                        seg.wire = [(b, False) for b in
-                                    encode_reply(self._command, ticks % (1 << 16))]
-                        self.log.append(seg)
-                        await self._send(ctx, rx, seg.wire)
-                    slot = max(slot or self._now, self._now)
-                if slot is None:        # idle: look for a command every bit time
-                    await self._wait_until(ctx, self._now + self._bit)
-                    continue
-                await self._wait_until(ctx, max(slot, self._now))
-                if self._pending is not None or self._stopped():
-                    continue            # answer first, then this slot's packet
-                fault = self._faults.draw() if self._faults else None
-                if fault == "silence":
-                    self.log.append(Segment("silence", round(self._now), fault=fault))
-                    self._deaf = True
-                    await self._wait_until(ctx, self._now + self._faults.silence * self._clk)
-                    self._deaf = False
-                    while slot <= self._now:
-                        slot += self._period
-                    continue
-                packet, clipped = self._packet(slot)
-                seg = Segment("packet", round(self._now), packet=packet, fault=fault,
-                              saturated=clipped)
-                seg.wire = (self._faults.apply(fault, encode_packet(packet)) if self._faults
-                            else [(b, False) for b in encode_packet(packet)])
-                self.log.append(seg)
-                await self._send(ctx, rx, seg.wire)
-                slot += self._period
-        return process
-
-    async def _receive_byte(self, ctx, tx):
+    def _receive_byte(self):
         """The byte whose start edge has just passed on ``tx``, or None (a glitch or a framing
         error, counted as a stray byte)."""
-        waited, byte = -Fraction(1, 2), 0     # the edge lies half a period before a whole cycle
+        byte = 0
         for k in range(10):             # start, 8 data bits, stop: sampled mid-bit
-            when = round(self._bit / 2 + k * self._bit)
-            _, level = await ctx.delay(float(when - waited) * self._clock_period).sample(tx)
-            waited = when
+            level = yield round(self._bit / 2 + k * self._bit)
             if k == 0 and level:
                 return None
             if 1 <= k <= 8:
@@ -475,27 +514,35 @@ class GX1Emulator:
             return None
         return byte
 
-    def _listen(self, tx):
-        # The command arrives from the gateware's registered TX: its edges fall on clock
-        # edges, so sampling at whole cycles from the start edge is exact.
+    # The pysim adapters wait with delays, not clock ticks (a delay is one simulator event, a
+    # tick loop one per cycle), at whole cycles from t = 0, which lies half a period from the
+    # clock's edges: no wait ends on an edge.
+    def _pysim_streamer(self, rx, period):
         async def process(ctx):
-            matched = 0                 # bytes of 0x10 0x00 <command> seen so far
+            now, played = 0, 0
+            for until in self.streamer():
+                for cycle, level in self.rx_edges[played:]:
+                    if cycle > now:
+                        await ctx.delay((cycle - now) * period)
+                        now = cycle
+                    ctx.set(rx, level)
+                played = len(self.rx_edges)
+                if until > now:
+                    await ctx.delay((until - now) * period)
+                    now = until
+                await ctx.delay(0)      # the listener's samples at ``until`` first
+        return process
+
+    def _pysim_listener(self, tx, period):
+        async def process(ctx):
+            listener = self.listener()
+            request = next(listener)
             while True:
                 await ctx.negedge(tx)
-                byte = await self._receive_byte(ctx, tx)
-                if byte is None:
-                    continue
-                if matched == 2 and byte in VECTOR_COMMANDS:
-                    self.commands.append((byte, len(self.log), self._deaf))
-                    if not self._deaf:
-                        self._pending = byte
-                    matched = 0
-                elif matched < 2 and byte == (CONTINUOUS_MODE, CONTINUOUS_CONFIRM)[matched]:
-                    matched += 1
-                else:
-                    # Not a command: the bytes matched so far were stray, unless this one
-                    # starts a new command.
-                    restart = byte == CONTINUOUS_MODE
-                    self.stray_bytes += matched + (not restart)
-                    matched = int(restart)
+                waited = -Fraction(1, 2)     # the edge lies half a period before a whole cycle
+                request = listener.send(None)
+                while request is not None:
+                    _, level = await ctx.delay(float(request - waited) * period).sample(tx)
+                    waited = request
+                    request = listener.send(level)
         return process
