@@ -15,6 +15,7 @@ time ``k`` (in cycles); an input event of cycle ``c`` is applied at time ``c``, 
 before the next input event.
 """
 
+import bisect
 import os
 import shutil
 import subprocess
@@ -25,6 +26,7 @@ from fractions import Fraction
 from amaranth.hdl import Cat
 from amaranth.sim import Simulator
 
+from .verilated import VerilatedModel, merge
 from .verilog import convert
 from hdl.top import Config, Gyrostab, RECEIVER_CHANNELS, status_layout
 from sim.gx1 import GX1Emulator, FaultInjector
@@ -33,7 +35,7 @@ from sim.gx1 import GX1Emulator, FaultInjector
 __all__ = ["Stimulus", "Trace", "receiver_edges", "record", "replay_pysim", "run_icarus",
            "run_verilator", "SimulatorMissing", "SIMULATORS", "require", "Scenario",
            "SCENARIO", "cross_simulate", "play", "write_events", "icarus_testbench",
-           "read_trace"]
+           "read_trace", "GX1Pins"]
 
 
 #: The receiver's frame: every channel's pulse starts together every 20 ms (50 Hz R/C frame).
@@ -96,6 +98,14 @@ class Trace:
     differs from the cycle before."""
     cycles: int
     changes: list
+
+    @classmethod
+    def from_model(cls, model, dut, cycles):
+        """Run ``model`` (a :class:`gyrostab.verilated.VerilatedModel` of the system
+        ``dut``) to cycle ``cycles``; its trace."""
+        logs = [model.trace(port) for port in (dut.esc, dut.tx, dut.status)]
+        model.run(cycles)
+        return cls(cycles, merge(*logs))
 
     def esc_pulses(self):
         """Each ESC output's complete pulses, as ``(first cycle high, cycles high)``."""
@@ -233,15 +243,6 @@ def _replay_timed(config, stimulus, workdir):
     return trace, 0.0, time.perf_counter() - start
 
 
-def _parse_verilator(path, cycles):
-    changes = []
-    with open(path) as f:
-        for line in f:
-            cycle, esc, tx, status = line.split()
-            changes.append((int(cycle), int(esc, 16), int(tx, 16), int(status, 16)))
-    return Trace(cycles, changes)
-
-
 def _write_verilog(config, workdir):
     os.makedirs(workdir, exist_ok=True)
     path = os.path.join(workdir, "gyrostab.v")
@@ -328,97 +329,87 @@ def run_icarus(config, stimulus, workdir):
     return Trace(stimulus.cycles, changes), compiled - start, ran - compiled
 
 
-_VERILATOR_HARNESS = """\
-// Cross-simulation harness: replays events.txt, writes trace.txt (see gyrostab/crosssim.py).
-#include <cstdio>
-#include <cstring>
-#include <vector>
-#include "Vgyrostab.h"
-#include "verilated.h"
-
-static const long CYCLES = {cycles};
-static const int WORDS = {words};
-
-static void status_words(Vgyrostab *top, unsigned *out) {{
-{read_status}
-}}
-
-int main(int argc, char **argv) {{
-  VerilatedContext *context = new VerilatedContext;
-  context->commandArgs(argc, argv);
-  Vgyrostab *top = new Vgyrostab{{context}};
-  FILE *events = fopen("events.txt", "r"), *trace = fopen("trace.txt", "w");
-  std::vector<long> at;
-  std::vector<unsigned> rx, pins;
-  long c;
-  unsigned level, p;
-  while (fscanf(events, "%ld %u %u", &c, &level, &p) == 3) {{
-    at.push_back(c); rx.push_back(level); pins.push_back(p);
-  }}
-  fclose(events);
-  top->clk = 0; top->rst = 0; top->rx = 1; top->receiver = 0;
-  top->eval();
-  unsigned last[WORDS], now[WORDS], last_esc = 0, last_tx = 0;
-  size_t next = 0;
-  for (long cycle = 0; cycle < CYCLES; cycle++) {{
-    // Time cycle: this cycle's input events; then its rising edge; then the sample.
-    while (next < at.size() && at[next] == cycle) {{
-      top->rx = rx[next]; top->receiver = pins[next]; next++;
-    }}
-    top->eval();
-    top->clk = 1;
-    top->eval();
-    status_words(top, now);
-    if (cycle == 0 || top->esc != last_esc || top->tx != last_tx ||
-        memcmp(now, last, sizeof now)) {{
-      fprintf(trace, "%ld %x %x ", cycle, (unsigned)top->esc, (unsigned)top->tx);
-      for (int i = WORDS - 1; i >= 0; i--) fprintf(trace, "%08x", now[i]);
-      fprintf(trace, "\\n");
-      memcpy(last, now, sizeof now);
-      last_esc = top->esc; last_tx = top->tx;
-    }}
-    top->clk = 0;
-    top->eval();
-  }}
-  fclose(trace);
-  top->final();
-  delete top;
-  delete context;
-  return 0;
-}}
-"""
-
-
-def _status_reader(width):
-    words = (width + 31) // 32
-    if width > 64:
-        lines = [f"  out[{i}] = top->status[{i}];" for i in range(words)]
-    else:
-        lines = [f"  out[{i}] = (unsigned)((unsigned long long)top->status >> {32 * i});"
-                 for i in range(words)]
-    return words, "\n".join(lines)
-
-
-def run_verilator(config, stimulus, workdir):
-    """The trace of the emitted Verilog in Verilator (a C++ harness). Returns ``(trace,
+def run_verilator(config, stimulus, workdir=None):
+    """The trace of the emitted Verilog in Verilator (:class:`gyrostab.verilated.
+    VerilatedModel`, built in its cache; ``workdir`` is not used). Returns ``(trace,
     seconds to build, seconds to run)``."""
     require("verilator")
-    _, sw = _widths()
-    source = _write_verilog(config, workdir)
-    write_events(stimulus.events, workdir)
-    words, reader = _status_reader(sw)
-    with open(os.path.join(workdir, "harness.cpp"), "w") as f:
-        f.write(_VERILATOR_HARNESS.format(cycles=stimulus.cycles, words=words,
-                                          read_status=reader))
     start = time.perf_counter()
-    _run(["verilator", "--cc", "--exe", "--build", "-j", "2", "-Wno-fatal", "-Wno-lint",
-          "-Wno-style", "--top-module", "gyrostab", "-o", "vgyrostab",
-          os.path.basename(source), "harness.cpp"], workdir)
+    dut = Gyrostab(config)
+    model = VerilatedModel(dut, name="gyrostab")
     built = time.perf_counter()
-    _run([os.path.join("obj_dir", "vgyrostab")], workdir)
-    ran = time.perf_counter()
-    trace = _parse_verilator(os.path.join(workdir, "trace.txt"), stimulus.cycles)
-    return trace, built - start, ran - built
+    model.schedule(dut.rx, [(c, rx) for c, rx, _ in stimulus.events])
+    model.schedule(dut.receiver, [(c, pins) for c, _, pins in stimulus.events])
+    trace = Trace.from_model(model, dut, stimulus.cycles)
+    return trace, built - start, time.perf_counter() - built
+
+
+class GX1Pins:
+    """The GX1 emulator (:class:`sim.gx1.GX1Emulator`) on the serial pins of a
+    :class:`gyrostab.verilated.VerilatedModel`: its processes run against the model's log of
+    ``tx`` and schedule their levels on ``rx``, with the timing of its pysim adapter (a
+    sample at whole cycle ``s`` reads ``tx`` after edge ``s - 1``, and comes before what the
+    streamer does at ``s``).
+
+    :meth:`run` advances the model to a cycle, stopping only where the streamer resumes;
+    ``before_streamer(cycle)``, if given, is called there first (a model of the world the
+    sensor measures can catch up with the design's outputs).
+    """
+    def __init__(self, model, emulator, *, rx, tx, before_streamer=None):
+        self._model, self._emulator, self._rx = model, emulator, rx
+        self._tx = model.trace(tx)
+        self._before = before_streamer
+        self._streamer = emulator.streamer()
+        self._listener = emulator.listener()
+        self._request = next(self._listener)    # None: waiting for a falling edge
+        self._edge = None                       # the falling edge being sampled from
+        self._free = 0                          # whole cycle of the listener's last sample
+        self._played = 0
+        self._wake = self._resume()
+
+    def _resume(self):
+        try:
+            wake = next(self._streamer)
+        except StopIteration:
+            wake = None
+        edges = self._emulator.rx_edges
+        self._model.schedule(self._rx, edges[self._played:])
+        self._played = len(edges)
+        return wake
+
+    def _level(self, cycle):
+        k = bisect.bisect_right(self._tx, cycle, key=lambda e: e[0]) - 1
+        return self._tx[k][1] if k >= 0 else 1
+
+    def _listen(self, now):
+        """Give the listener the samples it takes up to whole cycle ``now``."""
+        while True:
+            if self._request is None:
+                # tx idles high: a change to 0 is a falling edge.
+                k = bisect.bisect_left(self._tx, self._free, key=lambda e: e[0])
+                falls = [c for c, level in self._tx[k:] if not level and c < now]
+                if not falls:
+                    return
+                self._edge = falls[0]
+                self._request = self._listener.send(None)
+            else:
+                at = self._edge + self._request
+                if at + 1 > now:
+                    return
+                self._free = at + 1
+                self._request = self._listener.send(self._level(at))
+
+    def run(self, until):
+        """Run the model to cycle ``until`` with the sensor on its pins."""
+        while self._model.cycle < until:
+            target = until if self._wake is None else min(self._wake, until)
+            self._model.run(target)
+            self._listen(target)
+            if target == self._wake and target < until:
+                if self._before is not None:
+                    self._before(target)
+                self._wake = self._resume()
+        self._listen(until)
 
 
 def _run(command, workdir):

@@ -14,6 +14,9 @@ continuous assignments and clocked blocks only and simulates the same everywhere
 import os
 
 from amaranth.back import rtlil
+from amaranth.hdl import Fragment, Value
+from amaranth.hdl._ir import PortDirection     # as amaranth.back.rtlil.convert uses it
+from amaranth.lib import wiring
 # The Yosys Amaranth itself runs (its built-in one unless AMARANTH_USE_YOSYS says otherwise).
 from amaranth._toolchain.yosys import find_yosys
 
@@ -21,7 +24,7 @@ from . import __version__
 from .blocks import BLOCKS
 
 
-__all__ = ["convert", "rtlil_to_verilog", "header", "emit_verilog"]
+__all__ = ["convert", "convert_with_names", "rtlil_to_verilog", "header", "emit_verilog"]
 
 
 #: Attributes that only mean something to Amaranth (as ``strip_internal_attrs`` removes them).
@@ -42,6 +45,18 @@ def rtlil_to_verilog(text, strip_internal_attrs=False):
 def convert(elaboratable, name="top", ports=None):
     """Verilog for ``elaboratable`` (a component's ports come from its signature)."""
     return rtlil_to_verilog(rtlil.convert(elaboratable, name=name, ports=ports))
+
+
+def convert_with_names(component, name="top"):
+    """:func:`convert` of a component, and where its signals went: a map from each signal
+    to its Verilog ``(module, ..., wire)`` (the module path is the instance path)."""
+    # As amaranth.back.rtlil.convert, which drops the names.
+    ports = {}
+    for path, member, value in component.signature.flatten(component):
+        direction = PortDirection.Input if member.flow == wiring.In else PortDirection.Output
+        ports["__".join(map(str, path))] = (Value.cast(value), direction)
+    text, names = rtlil.convert_fragment(Fragment.get(component, None), ports, name)
+    return rtlil_to_verilog(text), names
 
 
 def header(block):

@@ -290,6 +290,12 @@ def _rate_counts(rates, gain_scale):
     return tuple(counts), clipped
 
 
+def _round(numerator, denominator):
+    """``round(Fraction(numerator, denominator))``: to the nearest integer, half to even."""
+    q, r = divmod(numerator, denominator)
+    return q + (2 * r > denominator or (2 * r == denominator and q % 2 == 1))
+
+
 class GX1Emulator:
     """The 3DM-GX1 on a gateware's UART pins, as two processes (:meth:`streamer`,
     :meth:`listener`; :meth:`add_to` runs them in pysim).
@@ -484,13 +490,21 @@ class GX1Emulator:
             self.rx_edges.append((self._cycle, level))
 
     def _send(self, wire):
+        levels = []
         for byte, frame_error in wire:
             # Start bit, data LSB first, stop bit; after a framing error, back to idle for a
             # bit, so that the next start is clean.
-            levels = [0] + [byte >> k & 1 for k in range(8)] + [int(not frame_error)]
-            for level in levels + [1] * frame_error:
-                self._drive(level)
-                self._advance(self._now + self._bit)
+            levels += [0] + [byte >> k & 1 for k in range(8)] + [int(not frame_error)]
+            levels += [1] * frame_error
+        # Bit k begins at the nearest cycle of now + k bit times: integers, not Fractions,
+        # for speed (round() of a Fraction rounds half to even, as _round does).
+        now, bit = self._now, self._bit
+        den = now.denominator * bit.denominator
+        start, step = now.numerator * bit.denominator, bit.numerator * now.denominator
+        for k, level in enumerate(levels):
+            self._cycle = max(self._cycle, _round(start + k * step, den))
+            self._drive(level)
+        self._advance(now + len(levels) * bit)
         yield self._cycle
 
     def _packet(self, slot):

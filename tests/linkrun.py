@@ -1,14 +1,17 @@
-"""Harness for the sensor link in pysim with the GX1 emulator on its pins.
+"""Harness for the sensor link with the GX1 emulator on its pins, in pysim or in Verilator.
 
 The clock is reduced to 5 cycles per bit at 115200 baud (576 kHz), the smallest divisor the
 receiver accepts, so that seconds of sensor traffic simulate in tens of seconds.
 """
 
+import bisect
 import random
 from fractions import Fraction
 
 from amaranth.sim import Simulator
 
+from gyrostab.crosssim import GX1Pins
+from gyrostab.verilated import VerilatedModel, outputs as output_ports, pysim_tracer, value_at
 from hdl.uart_gx1 import WORDS
 
 
@@ -29,14 +32,19 @@ class Run:
                 for k in range(0, len(self.words), WORDS)]
 
 
+#: The counters and flags a run reads at its end.
+COUNTERS = ("good", "checksum_errors", "framing_errors", "skipped", "timeouts", "overruns",
+            "streaming", "sensor_fault")
+
 #: Quiet time at the end of a run, in which the emulator finishes the segment it was sending
 #: (a packet with a garbage burst: 52 bytes, 4.5 ms) and the gateware what it received.
 QUIET = Fraction(1, 100)
 
 
-def run_link(dut, emulator, seconds):
+def run_link(dut, emulator, seconds, *, outputs=False):
     """Simulate ``dut`` with ``emulator`` on its pins: the emulator starts nothing new after
-    ``seconds``, and the run ends :data:`QUIET` later."""
+    ``seconds``, and the run ends :data:`QUIET` later. With ``outputs``, ``run.outputs`` logs
+    every output port at every cycle (:func:`gyrostab.verilated.pysim_tracer`)."""
     run = Run()
     emulator.stop_at(seconds)
 
@@ -57,17 +65,51 @@ def run_link(dut, emulator, seconds):
 
     async def main(ctx):
         await ctx.delay(run_cycles(seconds) * 1e-6)
-        for name in ("good", "checksum_errors", "framing_errors", "skipped", "timeouts",
-                     "overruns", "streaming", "sensor_fault"):
+        for name in COUNTERS:
             run.counters[name] = ctx.get(getattr(dut, name))
 
     sim = Simulator(dut)
     sim.add_clock(1e-6)
     emulator.add_to(sim, rx=dut.rx, tx=dut.tx)
+    if outputs:
+        run.outputs = pysim_tracer(sim, list(output_ports(dut).values()), run_cycles(seconds))
     for bench in (words, sets, status):
         sim.add_testbench(bench, background=True)
     sim.add_testbench(main)
     sim.run()
+    return run
+
+
+def run_link_verilated(dut, emulator, seconds, *, outputs=False):
+    """:func:`run_link` on the emitted Verilog in Verilator: the same emulator on the pins,
+    the same observations at the same moments (a word at each rising edge of ``raw_valid``, a
+    set at each of ``new``, ``sensor_fault``'s changes with the segments begun by then)."""
+    run = Run()
+    emulator.stop_at(seconds)
+    model = VerilatedModel(dut)
+    pins = GX1Pins(model, emulator, rx=dut.rx, tx=dut.tx)
+    logs = {name: model.trace(getattr(dut, name))
+            for name in ("raw_valid", "raw", "new", "rates", "dt", "sensor_fault")}
+    if outputs:
+        run.outputs = [model.trace(port) for port in output_ports(dut).values()]
+    pins.run(run_cycles(seconds))
+    rises = {name: [c for c, v in logs[name] if v] for name in ("raw_valid", "new")}
+    index, word = (dut.raw.shape()[name] for name in ("index", "word"))
+    for cycle in rises["raw_valid"]:
+        raw = value_at(logs["raw"], cycle)
+        run.words.append((raw >> index.offset & (1 << index.width) - 1,
+                          raw >> word.offset & (1 << word.width) - 1))
+    rate = dut.rates.shape().elem_shape.width
+    for cycle in rises["new"]:
+        rates = value_at(logs["rates"], cycle)
+        rates = [rates >> (a * rate) & (1 << rate) - 1 for a in range(3)]
+        run.sets.append(([r - (r >> (rate - 1) << rate) for r in rates],
+                         value_at(logs["dt"], cycle)))
+    starts = [segment.start for segment in emulator.log]
+    for cycle, value in logs["sensor_fault"][1:]:
+        run.fault_changes.append((value, bisect.bisect_right(starts, cycle)))
+    for name in COUNTERS:
+        run.counters[name] = model.get(getattr(dut, name))
     return run
 
 

@@ -1,5 +1,7 @@
-"""The whole sensor link (UART, continuous-mode handshake, parser, sensor interface) in pysim
-with the GX1 emulator of :mod:`sim.gx1` on its pins (harness: :mod:`linkrun`).
+"""The whole sensor link (UART, continuous-mode handshake, parser, sensor interface) with the
+GX1 emulator of :mod:`sim.gx1` on its pins (harness: :mod:`linkrun`): the short runs in pysim,
+and in Verilator on the emitted Verilog, which must agree with pysim in every output at every
+cycle; the 10 s acceptance run in Verilator, its first 0.25 s in both.
 
 The emulator logs every segment it put on the wire; what the gateware's parser must have seen
 is derived from that log alone (the bytes of the packets sent between a reply and the next
@@ -14,17 +16,33 @@ from amaranth.sim import Simulator
 
 from components import rejection
 from hdl.uart_gx1 import GX1Link, GX1Protocol
-from linkrun import (BAUD, CLK, run_link, parser_input, streamed_packets, check_sets,
-                     random_rates)
+from linkrun import (BAUD, CLK, run_link, run_link_verilated, parser_input, streamed_packets,
+                     check_sets, random_rates)
 from sim.gx1 import (GX1Emulator, FaultInjector, FAULT_KINDS, ReferenceParser,
                      continuous_command, encode_reply)
 
 
-def test_handshake_then_every_packet_at_333_hz():
-    dut = GX1Link(CLK, BAUD)
-    emulator = GX1Emulator(CLK, BAUD, rate_source=random_rates(1), accel=(-120, 77, 8190),
-                           mag=(3000, -2999, 1))
-    run = run_link(dut, emulator, 0.2)
+def emulator_state(emulator):
+    return (emulator.log, emulator.commands, emulator.stray_bytes, emulator.rx_edges)
+
+
+def run_both(make, seconds, outputs=False):
+    """``make() -> (dut, emulator)`` run for ``seconds`` in pysim and in Verilator: the two
+    agree in what the harness saw and in everything the emulator did (on the cycle), and with
+    ``outputs`` in every output port at every cycle. Returns pysim's dut, run and emulator."""
+    dut, emulator = make()
+    run = run_link(dut, emulator, seconds, outputs=outputs)
+    v_dut, v_emulator = make()
+    v_run = run_link_verilated(v_dut, v_emulator, seconds, outputs=outputs)
+    assert vars(v_run) == vars(run)
+    assert emulator_state(v_emulator) == emulator_state(emulator)
+    return dut, run, emulator
+
+
+def test_handshake_then_every_packet_at_333_hz(verilator):
+    dut, run, emulator = run_both(lambda: (GX1Link(CLK, BAUD), GX1Emulator(
+        CLK, BAUD, rate_source=random_rates(1), accel=(-120, 77, 8190), mag=(3000, -2999, 1))),
+        0.2)
     # One command, exactly the continuous-mode bytes, and nothing else on the gateware's TX.
     assert emulator.commands == [(0x03, 0, False)] and emulator.stray_bytes == 0
     assert [s.kind for s in emulator.log[:2]] == ["reply", "packet"]
@@ -39,12 +57,11 @@ def test_handshake_then_every_packet_at_333_hz():
     check_sets(dut, run)
 
 
-def test_silence_raises_sensor_fault_and_the_command_is_resent():
+def test_silence_raises_sensor_fault_and_the_command_is_resent(verilator):
     # Packet 20 is replaced by 0.2 s of silence (4 timeouts); the sensor hears nothing then.
-    faults = FaultInjector(0, script={20: "silence"}, silence=Fraction(1, 5))
-    dut = GX1Link(CLK, BAUD)
-    emulator = GX1Emulator(CLK, BAUD, rate_source=random_rates(2), faults=faults)
-    run = run_link(dut, emulator, 0.6)
+    dut, run, emulator = run_both(lambda: (GX1Link(CLK, BAUD), GX1Emulator(
+        CLK, BAUD, rate_source=random_rates(2),
+        faults=FaultInjector(0, script={20: "silence"}, silence=Fraction(1, 5)))), 0.6)
     kinds = [s.kind for s in emulator.log]
     silence = kinds.index("silence")
     assert silence == 21 and kinds[:silence] == ["reply"] + ["packet"] * 20
@@ -85,15 +102,26 @@ def test_sensor_without_reply():
     assert len(run.packets) >= 25
 
 
-def test_ten_seconds_at_333_hz_with_faults(capsys):
-    """The issue's acceptance run: 10 s of stream with every fault kind injected; every
-    packet and every error accounted for against the emulator's log."""
+def ten_second_link():
     # 5 % of the packets hit by a byte-level fault, and two silences of three timeouts each.
     faults = FaultInjector(0.05, FAULT_KINDS[:-1], seed=10, silence=Fraction(3, 20),
                            script={1000: "silence", 2200: "silence"})
-    dut = GX1Link(CLK, BAUD)
-    emulator = GX1Emulator(CLK, BAUD, rate_source=random_rates(3), faults=faults)
-    run = run_link(dut, emulator, 10.0)
+    return (GX1Link(CLK, BAUD),
+            GX1Emulator(CLK, BAUD, rate_source=random_rates(3), faults=faults))
+
+
+def test_ten_second_run_begins_as_in_pysim(verilator):
+    """The first 0.25 s of the acceptance run below (83 packets, four of them faulty) in
+    pysim and in Verilator: the same at every cycle."""
+    _, run, emulator = run_both(ten_second_link, 0.25, outputs=True)
+    assert len(emulator.packets) > 80 and sum(s.fault is not None for s in emulator.log) >= 3
+
+
+def test_ten_seconds_at_333_hz_with_faults(capsys, verilator):
+    """The acceptance run, in Verilator: 10 s of stream with every fault kind injected;
+    every packet and every error accounted for against the emulator's log."""
+    dut, emulator = ten_second_link()
+    run = run_link_verilated(dut, emulator, 10.0)
 
     # Every command after the first answers a timeout caused by a silence.
     log = emulator.log

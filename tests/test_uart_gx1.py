@@ -1,5 +1,6 @@
-"""The GX1 packet parser in pysim against the reference parser of :mod:`sim.gx1`, on clean
-streams and on ~10^4 packets corrupted in every way the fault kinds allow."""
+"""The GX1 packet parser against the reference parser of :mod:`sim.gx1`, on clean streams in
+pysim and on ~10^4 packets corrupted in every way the fault kinds allow in Verilator, on the
+emitted Verilog (its first 200 packets in pysim too, which must agree transfer for transfer)."""
 
 import random
 
@@ -7,20 +8,32 @@ import pytest
 from amaranth.sim import Simulator
 
 from components import rejection
+from gyrostab.verilated import VerilatedModel
 from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface, WORDS
 from sim.gx1 import Packet, ReferenceParser, encode_packet, corrupt
 from vectors import random_packet
 
 
-def run_parser(stream, frame_errors, *, ready_prob=1.0, seed=0, quiet=400):
-    """Feed ``stream`` to the gateware; return its packets (as word lists) and counters."""
+COUNTERS = ("good", "checksum_errors", "framing_errors", "skipped")
+
+
+def packets_of(words):
+    """Word transfers ``(cycle, index, word)`` as packets (word lists)."""
+    assert [i for _, i, _ in words] == list(range(WORDS)) * (len(words) // WORDS)
+    return [[w for _, _, w in words[k:k + WORDS]] for k in range(0, len(words), WORDS)]
+
+
+def run_parser(stream, frame_errors, *, ready_prob=1.0, seed=0, quiet=400, transfers=None):
+    """Feed ``stream`` to the gateware, in pysim, until ``quiet`` cycles pass without output
+    after its last byte; return its packets (as word lists) and counters (and, into the list
+    ``transfers``, its word transfers ``(cycle, index, word)``)."""
     dut = GX1PacketParser()
     errors = set(frame_errors)
     rng = random.Random(seed)
-    words, counts = [], {}
+    words, counts = [] if transfers is None else transfers, {}
 
     async def testbench(ctx):
-        index, idle, offered = 0, 0, None
+        index, idle, offered, cycle = 0, 0, None, 0
         always_ready = ready_prob >= 1
         ctx.set(dut.o.ready, 1)
         while idle < quiet:
@@ -39,16 +52,39 @@ def run_parser(stream, frame_errors, *, ready_prob=1.0, seed=0, quiet=400):
             if index < len(stream) and i_ready:
                 index += 1
             if o_valid and o_ready:
-                words.append((word_index, word))
-        for name in ("good", "checksum_errors", "framing_errors", "skipped"):
+                words.append((cycle, word_index, word))
+            cycle += 1
+        for name in COUNTERS:
             counts[name] = ctx.get(getattr(dut, name))
 
     sim = Simulator(dut)
     sim.add_clock(1e-6)
     sim.add_testbench(testbench)
     sim.run()
-    assert [i for i, _ in words] == list(range(WORDS)) * (len(words) // WORDS)
-    return [[w for _, w in words[k:k + WORDS]] for k in range(0, len(words), WORDS)], counts
+    return packets_of(words), counts
+
+
+def run_parser_verilated(stream, frame_errors, *, quiet=400, transfers=None):
+    """:func:`run_parser` (always ready) on the emitted Verilog in Verilator: the stream fed
+    byte by byte as the parser takes it, the same end."""
+    dut = GX1PacketParser()
+    model = VerilatedModel(dut)
+    model.set(dut.o.ready, 1)
+    log = model.record(dut.o)
+    errors = set(frame_errors)
+    model.feed(dut.i, [byte | (k in errors) << 8 for k, byte in enumerate(stream)])
+    model.run(1 << 62, fed=True)
+    start = model.cycle                 # the first cycle after the last byte was taken
+    while True:
+        model.run(start + quiet)
+        if not log or log[-1][0] < start:
+            break
+        start = log[-1][0] + 1          # quiet cycles count from the last output on
+    index, word = (dut.o.payload.shape()[name] for name in ("index", "word"))
+    words = [] if transfers is None else transfers
+    words += [(cycle, raw >> index.offset & (1 << index.width) - 1,
+               raw >> word.offset & (1 << word.width) - 1) for cycle, raw in log]
+    return packets_of(words), {name: model.get(getattr(dut, name)) for name in COUNTERS}
 
 
 def reference(stream, frame_errors):
@@ -67,11 +103,15 @@ def test_clean_stream_with_backpressure():
     assert counts["good"] == 150 and counts["checksum_errors"] + counts["skipped"] >= 1
 
 
-@pytest.mark.parametrize("kind", ["flip", "drop", "insert", "garbage", "frame"])
-def test_corrupted_packets_match_the_reference(kind, capsys):
+KINDS = ["flip", "drop", "insert", "garbage", "frame"]
+
+
+def corrupted_stream(kind, pairs=2000):
+    """``pairs`` clean packets each followed by one corrupted by ``kind``, and one more clean
+    packet: ``(stream, frame_errors, clean, damaged)``."""
     rng = random.Random(kind)
     stream, frame_errors, clean, damaged = bytearray(), [], [], []
-    for _ in range(2000):                   # 5 kinds x 2000: 10^4 corrupted packets
+    for _ in range(pairs):
         good = random_packet(rng)
         clean.append(good.words)
         stream += encode_packet(good)
@@ -83,8 +123,29 @@ def test_corrupted_packets_match_the_reference(kind, capsys):
     last = random_packet(rng)               # one more clean packet closes the stream
     clean.append(last.words)
     stream += encode_packet(last)
-    got, counts = run_parser(bytes(stream), frame_errors)
-    want, want_counts = reference(bytes(stream), frame_errors)
+    return bytes(stream), frame_errors, clean, damaged
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_corrupted_stream_begins_as_in_pysim(kind, verilator):
+    """The first 200 packets of each stream below in pysim and in Verilator: the same word
+    transfers at the same cycles, the same counters."""
+    stream, frame_errors, _, _ = corrupted_stream(kind, pairs=100)
+    runs = []
+    for run in (run_parser, run_parser_verilated):
+        transfers = []
+        _, counts = run(stream, frame_errors, transfers=transfers)
+        runs.append((transfers, counts))
+    assert runs[0] == runs[1]
+    assert runs[0][1]["good"] >= 100
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_corrupted_packets_match_the_reference(kind, capsys, verilator):
+    # 5 kinds x 2000: 10^4 corrupted packets, in Verilator.
+    stream, frame_errors, clean, damaged = corrupted_stream(kind)
+    got, counts = run_parser_verilated(stream, frame_errors)
+    want, want_counts = reference(stream, frame_errors)
     assert got == want and counts == want_counts
     # A damaged packet may still arrive whole (junk inserted before its header); anything
     # else accepted is a false candidate whose checksum matched by chance. Only such a false

@@ -1,0 +1,798 @@
+"""Any Amaranth component as a Verilator model stepped from Python: the emitted Verilog
+(:func:`gyrostab.verilog.convert`, what a user synthesises) compiled to a shared library that
+Python drives through ctypes, for the long runs pysim is too slow for.
+
+The model is driven in few calls, not cycle by cycle:
+
+- inputs are set now (:meth:`VerilatedModel.set`) or scheduled at given cycles
+  (:meth:`VerilatedModel.schedule`);
+- a stream sink port can be fed from a queue (:meth:`VerilatedModel.feed`): the model offers
+  each item until the port takes it, as a testbench driving ``valid`` and ``payload`` would;
+- the changes of chosen signals are logged with their cycle (:meth:`VerilatedModel.trace`),
+  and the transfers of a stream source port (:meth:`VerilatedModel.record`);
+- :meth:`VerilatedModel.run` runs the clock to a given cycle, or less if one of its stop
+  conditions holds first, so that Python logic (an emulator, a reference model) can answer
+  the design where it has to and let it run free everywhere else.
+
+Timing, as in pysim with ``add_clock`` and a testbench: cycle ``c`` applies its inputs (those
+set before the run, those scheduled at ``c``, the queues' items), then its rising edge, which
+samples them; a value "at the edge" is one the edge samples (``ctx.tick().sample(...)``), a
+value "after" cycle ``c`` is one a testbench reads after ``await ctx.tick()``.
+
+Internal signals (``probes``) are read through Verilator's public variables, made public one by
+one (all of them public would run several times slower). Builds are cached by the hash of the
+Verilog and the probes, in :func:`cache_directory`, under a file lock, so that processes that
+share it build each design once.
+"""
+
+import bisect
+import ctypes
+import fcntl
+import functools
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+
+from amaranth.hdl import Value, ValueCastable
+from amaranth.lib import wiring
+
+from .verilog import convert_with_names
+
+
+__all__ = ["VerilatedModel", "merge", "value_at", "outputs", "pysim_tracer", "cache_directory",
+           "CACHE_VARIABLE", "mangle"]
+
+
+#: The environment variable naming the build cache (default: a directory per process).
+CACHE_VARIABLE = "GYROSTAB_VERILATOR_CACHE"
+
+_FLAGS = ["-faligned-new", "-fcf-protection=none", "-fPIC", "-w"]
+_DEFINES = ["-DVM_COVERAGE=0", "-DVM_SC=0", "-DVM_TRACE=0", "-DVM_TRACE_FST=0",
+            "-DVM_TRACE_VCD=0"]
+# The design's evaluation is compiled with -O1, which builds in a fraction of -Os's time and
+# runs faster; its start-up code (initial values, the first settle) with -O0.
+_FAST, _SLOW = "-O1", "-O0"
+_RUNTIME = ("verilated.cpp", "verilated_threads.cpp")
+_MAX_WORDS = 64                         # 2048 bits: the widest signal the shim handles
+
+_SHIM = r"""
+// Steps a Verilated design from Python (gyrostab/verilated.py).
+#include <cstdint>
+#include <cstring>
+#include <deque>
+#include <map>
+#include <vector>
+#include "verilated.h"
+#include "verilated_syms.h"
+#include "Vtop.h"
+
+namespace {
+const int MAX_WORDS = 64;
+
+struct Sig {
+  uint8_t *data;
+  int bytes;                            // storage: 1, 2, 4, 8, or 4 a word
+  int words;                            // 32-bit words of a value
+  int width;
+};
+
+// A logged signal: its changes after the edge (AFTER) or at the edge (EDGE), or a stream's
+// transfers (TRANSFER: the payload whenever valid and ready at the edge).
+enum { AFTER, EDGE, TRANSFER };
+struct Channel {
+  int kind, sig, valid, ready;
+  bool seen;
+  uint32_t last[MAX_WORDS];
+};
+
+// Stop conditions: a value changed after the edge, equals after the edge, equals at the edge.
+enum { CHANGED, EQUAL_AFTER, EQUAL_EDGE };
+struct Stop {
+  int kind, sig;
+  uint32_t value[MAX_WORDS];
+};
+
+struct Source {
+  int valid, payload, ready;
+  std::deque<std::vector<uint32_t>> items;
+};
+
+struct Model {
+  VerilatedContext *context;
+  Vtop *top;
+  std::vector<Sig> sigs;
+  int64_t cycle;
+  std::multimap<int64_t, std::pair<int, std::vector<uint32_t>>> events;
+  std::vector<Channel> channels;
+  std::vector<Stop> stops;
+  std::vector<Source> sources;
+  std::vector<uint32_t> log;
+  uint32_t tmp[MAX_WORDS];
+};
+
+void read(const Sig &s, uint32_t *out) {
+  if (s.bytes <= 8) {
+    uint64_t v = 0;
+    memcpy(&v, s.data, s.bytes);
+    out[0] = (uint32_t)v;
+    if (s.words > 1) out[1] = (uint32_t)(v >> 32);
+  } else {
+    memcpy(out, s.data, 4 * s.words);
+  }
+}
+
+void write(const Sig &s, const uint32_t *in) {
+  uint32_t v[MAX_WORDS];
+  memcpy(v, in, 4 * s.words);
+  if (s.width % 32) v[s.words - 1] &= (1u << (s.width % 32)) - 1;
+  if (s.bytes <= 8) {
+    uint64_t x = v[0] | (s.words > 1 ? (uint64_t)v[1] << 32 : 0);
+    memcpy(s.data, &x, s.bytes);
+  } else {
+    memcpy(s.data, v, 4 * s.words);
+  }
+}
+
+bool is_set(Model *m, int sig) {
+  read(m->sigs[sig], m->tmp);
+  for (int i = 0; i < m->sigs[sig].words; i++)
+    if (m->tmp[i]) return true;
+  return false;
+}
+
+void add(Model *m, uint8_t *data, int bytes, int width) {
+  m->sigs.push_back(Sig{data, bytes, (width + 31) / 32, width});
+}
+
+void log_value(Model *m, int channel, int sig) {
+  const Sig &s = m->sigs[sig];
+  m->log.push_back((uint32_t)m->cycle);
+  m->log.push_back((uint32_t)(m->cycle >> 32));
+  m->log.push_back(channel);
+  m->log.insert(m->log.end(), m->tmp, m->tmp + s.words);
+}
+
+void sample(Model *m, int kind) {
+  for (size_t c = 0; c < m->channels.size(); c++) {
+    Channel &ch = m->channels[c];
+    if (ch.kind != kind) continue;
+    const Sig &s = m->sigs[ch.sig];
+    if (kind == TRANSFER) {
+      if (is_set(m, ch.valid) && is_set(m, ch.ready)) {
+        read(s, m->tmp);
+        log_value(m, c, ch.sig);
+      }
+      continue;
+    }
+    read(s, m->tmp);
+    if (!ch.seen || memcmp(ch.last, m->tmp, 4 * s.words)) {
+      memcpy(ch.last, m->tmp, 4 * s.words);
+      ch.seen = true;
+      log_value(m, c, ch.sig);
+    }
+  }
+}
+
+bool stopped(Model *m, int kind) {
+  bool stop = false;
+  for (Stop &st : m->stops) {
+    if (st.kind != kind) continue;
+    const Sig &s = m->sigs[st.sig];
+    read(s, m->tmp);
+    bool differs = memcmp(st.value, m->tmp, 4 * s.words) != 0;
+    if (kind == CHANGED) {
+      stop |= differs;
+      memcpy(st.value, m->tmp, 4 * s.words);
+    } else {
+      stop |= !differs;
+    }
+  }
+  return stop;
+}
+
+#include "ports.h"
+}  // namespace
+
+extern "C" {
+
+void *vm_new() {
+  Model *m = new Model;
+  m->context = new VerilatedContext;
+  m->top = new Vtop{m->context};
+  m->cycle = 0;
+  bind_ports(m, m->top);
+  return m;
+}
+
+void vm_free(void *h) {
+  Model *m = (Model *)h;
+  m->top->final();
+  delete m->top;
+  delete m->context;
+  delete m;
+}
+
+int vm_signals(void *h) { return ((Model *)h)->sigs.size(); }
+int vm_width(void *h, int sig) { return ((Model *)h)->sigs[sig].width; }
+
+// A public variable (scope "TOP.<top>.<instance>...", its name), or word ``index`` of a
+// public memory; -1 if there is none.
+int vm_find(void *h, const char *scope, const char *name, int index) {
+  Model *m = (Model *)h;
+  const VerilatedScope *sc = m->context->scopeFind(scope);
+  if (!sc) return -1;
+  VerilatedVar *var = sc->varFind(name);
+  if (!var) return -1;
+  int width = var->dims() > var->udims() ? var->packed().elements() : 1;
+  uint8_t *data = (uint8_t *)var->datap();
+  if (var->udims() > 0) {
+    const VerilatedRange &r = var->unpacked();
+    int element = index - r.low();
+    if (element < 0 || element >= r.elements()) return -1;
+    data += (size_t)element * var->entSize();
+  } else if (index != 0) {
+    return -1;
+  }
+  add(m, data, var->entSize(), width);
+  return m->sigs.size() - 1;
+}
+
+void vm_set(void *h, int sig, const uint32_t *value) {
+  Model *m = (Model *)h;
+  write(m->sigs[sig], value);
+}
+
+void vm_get(void *h, int sig, uint32_t *value) {
+  Model *m = (Model *)h;
+  m->top->eval();
+  read(m->sigs[sig], value);
+}
+
+void vm_schedule(void *h, int sig, int64_t count, const int64_t *cycles,
+                 const uint32_t *values) {
+  Model *m = (Model *)h;
+  int words = m->sigs[sig].words;
+  for (int64_t i = 0; i < count; i++) {
+    std::vector<uint32_t> v(values + i * words, values + (i + 1) * words);
+    m->events.emplace(cycles[i], std::make_pair(sig, v));
+  }
+}
+
+int vm_channel(void *h, int kind, int sig, int valid, int ready) {
+  Model *m = (Model *)h;
+  Channel ch{kind, sig, valid, ready, false, {0}};
+  m->channels.push_back(ch);
+  return m->channels.size() - 1;
+}
+
+int vm_source(void *h, int valid, int payload, int ready) {
+  Model *m = (Model *)h;
+  m->sources.push_back(Source{valid, payload, ready, {}});
+  return m->sources.size() - 1;
+}
+
+void vm_feed(void *h, int source, const uint32_t *items, int64_t count) {
+  Model *m = (Model *)h;
+  Source &s = m->sources[source];
+  int words = m->sigs[s.payload].words;
+  for (int64_t i = 0; i < count; i++)
+    s.items.emplace_back(items + i * words, items + (i + 1) * words);
+}
+
+int64_t vm_queued(void *h, int source) { return ((Model *)h)->sources[source].items.size(); }
+
+void vm_stop(void *h, int kind, int sig, const uint32_t *value) {
+  Model *m = (Model *)h;
+  Stop st{kind, sig, {0}};
+  if (kind == CHANGED) read(m->sigs[sig], st.value);
+  else memcpy(st.value, value, 4 * m->sigs[sig].words);
+  m->stops.push_back(st);
+}
+
+// Run to cycle ``until``, or to the end of the first cycle at which a stop condition holds,
+// or, with ``fed``, at which the queues ran empty. Returns the cycle reached.
+int64_t vm_run(void *h, int64_t until, int fed, int clk) {
+  Model *m = (Model *)h;
+  uint32_t one[1] = {1}, zero[1] = {0};
+  Vtop *top = m->top;
+  bool stop = false;
+  while (m->cycle < until && !stop) {
+    auto end = m->events.upper_bound(m->cycle);
+    for (auto it = m->events.begin(); it != end; ++it)
+      write(m->sigs[it->second.first], it->second.second.data());
+    m->events.erase(m->events.begin(), end);
+    for (Source &s : m->sources) {
+      write(m->sigs[s.valid], s.items.empty() ? zero : one);
+      if (!s.items.empty()) write(m->sigs[s.payload], s.items.front().data());
+    }
+    top->eval();
+    sample(m, EDGE);
+    sample(m, TRANSFER);
+    stop |= stopped(m, EQUAL_EDGE);
+    bool empty = true;
+    for (Source &s : m->sources) {
+      if (!s.items.empty() && is_set(m, s.ready)) s.items.pop_front();
+      empty &= s.items.empty();
+    }
+    write(m->sigs[clk], one);
+    top->eval();
+    sample(m, AFTER);
+    stop |= stopped(m, CHANGED);
+    stop |= stopped(m, EQUAL_AFTER);
+    write(m->sigs[clk], zero);
+    top->eval();
+    m->cycle++;
+    stop |= fed && empty;
+  }
+  m->stops.clear();
+  return m->cycle;
+}
+
+int64_t vm_log_size(void *h) { return ((Model *)h)->log.size(); }
+
+void vm_log_take(void *h, uint32_t *out) {
+  Model *m = (Model *)h;
+  memcpy(out, m->log.data(), 4 * m->log.size());
+  m->log.clear();
+}
+
+}  // extern "C"
+"""
+
+# Verilator's header declares each port as VL_IN8(&name,msb,lsb) and the like.
+_PORT = re.compile(r"VL_(?:IN|OUT|INOUT)(8|16|64|W)?\(&(\w+),(\d+),(\d+)(?:,\d+)?\);")
+
+
+def mangle(name):
+    """``name`` as Verilator names it internally (its ``encodeName``): characters other than
+    letters and digits (and a leading digit) become ``__0`` and their hex code, and the
+    second of two underscores ``__05F``."""
+    out, k = [], 0
+    while k < len(name):
+        ch = name[k]
+        if ch.isascii() and (ch.isalpha() or (k and ch.isdigit())):
+            out.append(ch)
+        elif ch == "_":
+            out.append("_")
+            if name[k + 1:k + 2] == "_":
+                out.append("__05F")
+                k += 1
+        else:
+            out.append(f"__0{ord(ch):02x}")
+        k += 1
+    return "".join(out)
+
+
+def _demangle(name):
+    name = name.removeprefix("__SYM__")         # C++ keywords
+    return re.sub(r"__0([0-9a-fA-F]{2})", lambda m: chr(int(m.group(1), 16)), name)
+
+
+def cache_directory():
+    """Where Verilator builds are kept: ``$GYROSTAB_VERILATOR_CACHE``, or a directory of this
+    process's."""
+    path = os.environ.get(CACHE_VARIABLE)
+    if path is None:
+        global _process_cache
+        if _process_cache is None:
+            _process_cache = tempfile.mkdtemp(prefix="gyrostab-verilator-")
+        path = _process_cache
+    os.makedirs(path, exist_ok=True)
+    return path
+
+
+_process_cache = None
+
+
+def _run(command, cwd):
+    proc = subprocess.run(command, cwd=cwd, capture_output=True, text=True)
+    if proc.returncode:
+        raise RuntimeError(f"{command[0]} failed ({proc.returncode}) in {cwd}:\n"
+                           f"{proc.stdout[-3000:]}{proc.stderr[-3000:]}")
+    return proc.stdout
+
+
+class _Lock:
+    def __init__(self, path):
+        self._path = path
+
+    def __enter__(self):
+        self._file = open(self._path, "w")
+        fcntl.flock(self._file, fcntl.LOCK_EX)
+
+    def __exit__(self, *exc):
+        fcntl.flock(self._file, fcntl.LOCK_UN)
+        self._file.close()
+
+
+@functools.cache
+def _root():
+    return _run(["verilator", "--getenv", "VERILATOR_ROOT"], ".").strip()
+
+
+@functools.cache
+def _version():
+    return _run(["verilator", "--version"], ".").strip()
+
+
+def _compile(source, output, opt, includes, cwd):
+    _run(["g++", "-std=c++17", opt, *_FLAGS, *_DEFINES, *[f"-I{i}" for i in includes],
+          "-c", "-o", output, source], cwd)
+
+
+def _runtime(cache, jobs):
+    """The Verilator runtime's objects, compiled once per cache."""
+    root = _root()
+    version = _version()
+    key = hashlib.sha256(f"{version}\n{root}\n{_FAST}\n{_FLAGS}".encode()).hexdigest()[:16]
+    path = os.path.join(cache, f"runtime-{key}")
+    with _Lock(path + ".lock"):
+        if not os.path.isdir(path):
+            work = path + f".{os.getpid()}"
+            os.makedirs(work)
+            include = os.path.join(root, "include")
+            with ThreadPoolExecutor(jobs) as pool:
+                list(pool.map(lambda name: _compile(
+                    os.path.join(include, name), name.replace(".cpp", ".o"), _FAST,
+                    [include, os.path.join(include, "vltstd")], work), _RUNTIME))
+            os.rename(work, path)
+    return path, version
+
+
+def _build(verilog, top, publics, cache, jobs):
+    """The shared library of ``verilog`` (module ``top``), its ``publics`` (``(module,
+    variable)``, Verilog names) public; cached. Returns its path and the port table (name,
+    width), in the library's signal order."""
+    runtime, version = _runtime(cache, jobs)
+    key = hashlib.sha256("\n".join([version, _SHIM, top, repr(sorted(publics)),
+                                    verilog]).encode()).hexdigest()[:24]
+    path = os.path.join(cache, f"{top}-{key}")
+    with _Lock(path + ".lock"):
+        if not os.path.isdir(path):
+            work = path + f".{os.getpid()}"
+            shutil.rmtree(work, ignore_errors=True)
+            os.makedirs(work)
+            _verilate(verilog, top, publics, runtime, work, jobs)
+            os.rename(work, path)
+    with open(os.path.join(path, "ports.txt")) as f:
+        ports = [(_demangle(member), int(width))
+                 for member, width in (line.split() for line in f)]
+    return os.path.join(path, "libmodel.so"), ports
+
+
+def _verilate(verilog, top, publics, runtime, work, jobs):
+    with open(os.path.join(work, "design.v"), "w") as f:
+        f.write(verilog)
+    with open(os.path.join(work, "public.vlt"), "w") as f:
+        f.write("`verilator_config\n")
+        for module, var in publics:
+            f.write(f'public_flat_rd -module "{mangle(module)}" -var "{mangle(var)}"\n')
+    _run(["verilator", "--cc", "-Wno-fatal", "-Wno-lint", "-Wno-style", "--prefix", "Vtop",
+          "--top-module", top, "--Mdir", "obj", "public.vlt", "design.v"], work)
+    obj = os.path.join(work, "obj")
+    with open(os.path.join(obj, "Vtop.h")) as f:
+        header = f.read()
+    ports, binds = [], []
+    for kind, member, msb, lsb in _PORT.findall(header):
+        width = int(msb) - int(lsb) + 1
+        ports.append((member, width))
+        ref = f"top->{member}[0]" if kind == "W" else f"top->{member}"
+        binds.append(f"  add(m, (uint8_t *)&{ref}, sizeof({ref}) * "
+                     f"{(width + 31) // 32 if kind == 'W' else 1}, {width});")
+    with open(os.path.join(obj, "ports.h"), "w") as f:
+        f.write("void bind_ports(Model *m, Vtop *top) {\n" + "\n".join(binds) + "\n}\n")
+    with open(os.path.join(work, "ports.txt"), "w") as f:
+        f.writelines(f"{member} {width}\n" for member, width in ports)
+    with open(os.path.join(obj, "shim.cpp"), "w") as f:
+        f.write(_SHIM)
+    sources = sorted(n for n in os.listdir(obj) if n.endswith(".cpp") and n != "shim.cpp")
+    units = {"fast.cpp": [n for n in sources if "Slow" not in n and "Syms" not in n],
+             "slow.cpp": [n for n in sources if "Slow" in n or "Syms" in n]}
+    for unit, names in units.items():
+        with open(os.path.join(obj, unit), "w") as f:
+            f.writelines(f'#include "{n}"\n' for n in names)
+    root = _root()
+    includes = [".", os.path.join(root, "include"), os.path.join(root, "include", "vltstd")]
+    jobs_list = [("fast.cpp", _FAST), ("slow.cpp", _SLOW), ("shim.cpp", _FAST)]
+    with ThreadPoolExecutor(jobs) as pool:
+        list(pool.map(lambda u: _compile(u[0], u[0].replace(".cpp", ".o"), u[1], includes, obj),
+                      jobs_list))
+    objects = [os.path.join(obj, u.replace(".cpp", ".o")) for u, _ in jobs_list]
+    objects += [os.path.join(runtime, n.replace(".cpp", ".o")) for n in _RUNTIME]
+    _run(["g++", "-shared", "-o", os.path.join(work, "libmodel.so"), *objects, "-pthread",
+          "-latomic"], work)
+    shutil.rmtree(obj)
+
+
+def _words(value, width):
+    n = (width + 31) // 32
+    value &= (1 << width) - 1
+    return (ctypes.c_uint32 * n)(*[(value >> (32 * k)) & 0xffffffff for k in range(n)])
+
+
+def _int(words):
+    return sum(w << (32 * k) for k, w in enumerate(words))
+
+
+class VerilatedModel:
+    """A component's emitted Verilog in Verilator, stepped from Python.
+
+    Parameters
+    ----------
+    component : wiring.Component
+        The design; its ports are those of its signature (``path__to__member``), plus ``clk``
+        and ``rst`` (held low).
+    name : str
+        The Verilog top module's name.
+    probes : iterable
+        Internal values to read as well: signals of the design (found where the Verilog put
+        them), or ``"instance.path.memory"`` strings naming a memory of the Verilog.
+    cache : str or None
+        The build cache (default :func:`cache_directory`).
+    jobs : int
+        Compiler processes for a build.
+
+    Signals are named, where a method takes one, by an Amaranth value of the component
+    (a port, a probe, a view of either) or by their Verilog port name; a memory's words by
+    ``(name, index)``. Values are integers (a view's raw bits).
+    """
+    def __init__(self, component, *, name="top", probes=(), cache=None, jobs=2):
+        if not isinstance(component, wiring.Component):
+            raise TypeError(f"component must be a wiring.Component, not {component!r}")
+        verilog, names = convert_with_names(component, name=name)
+        self.verilog = verilog
+        probes = list(probes)
+        publics = []
+        self._probes = {}               # name or id(signal) -> (scope, variable)
+        for probe in probes:
+            if isinstance(probe, str):
+                *path, var = probe.split(".")
+                publics.append((".".join([name, *path]), var))
+                self._probes[probe] = (".".join(["TOP", name, *path]), var)
+            else:
+                signal = Value.cast(probe)
+                if signal not in names:
+                    raise ValueError(f"probe {probe!r} is not a signal of the design")
+                *module, var = names[signal]
+                publics.append((".".join(module), var))
+                self._probes[id(signal)] = (".".join(["TOP", *module]), var)
+        self._keep = probes             # keeps the probes' ids valid
+        path, ports = _build(verilog, name, publics, cache or cache_directory(), jobs)
+        lib = ctypes.CDLL(path)
+        for fn, res, args in [
+                ("vm_new", ctypes.c_void_p, []),
+                ("vm_free", None, [ctypes.c_void_p]),
+                ("vm_find", ctypes.c_int, [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_char_p,
+                                           ctypes.c_int]),
+                ("vm_width", ctypes.c_int, [ctypes.c_void_p, ctypes.c_int]),
+                ("vm_set", None, [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]),
+                ("vm_get", None, [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]),
+                ("vm_schedule", None, [ctypes.c_void_p, ctypes.c_int, ctypes.c_int64,
+                                       ctypes.c_void_p, ctypes.c_void_p]),
+                ("vm_channel", ctypes.c_int, [ctypes.c_void_p] + [ctypes.c_int] * 4),
+                ("vm_source", ctypes.c_int, [ctypes.c_void_p] + [ctypes.c_int] * 3),
+                ("vm_feed", None, [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
+                                   ctypes.c_int64]),
+                ("vm_queued", ctypes.c_int64, [ctypes.c_void_p, ctypes.c_int]),
+                ("vm_stop", None, [ctypes.c_void_p, ctypes.c_int, ctypes.c_int,
+                                   ctypes.c_void_p]),
+                ("vm_run", ctypes.c_int64, [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int,
+                                            ctypes.c_int]),
+                ("vm_log_size", ctypes.c_int64, [ctypes.c_void_p]),
+                ("vm_log_take", None, [ctypes.c_void_p, ctypes.c_void_p])]:
+            getattr(lib, fn).restype = res
+            getattr(lib, fn).argtypes = args
+        self._lib = lib
+        self._handle = lib.vm_new()
+        self._index = {port: k for k, (port, _) in enumerate(ports)}
+        self._widths = [width for _, width in ports]
+        for required in ("clk", "rst"):
+            if required not in self._index:
+                raise ValueError(f"the design has no {required} port (a sync domain)")
+        self._clk = self._index["clk"]
+        self._ports = {}                # id(signal) -> port name (Values are not hashable)
+        for path, member, value in component.signature.flatten(component):
+            port = "__".join(map(str, path))
+            self._ports[id(Value.cast(value))] = port
+            if member.flow == wiring.In and port in self._index:
+                self.set(port, Value.cast(value).init)
+        self._channels = []             # the signal of each channel
+        self._changes = []              # the log of each channel: [(cycle, value)]
+        self.cycle = 0
+
+    def __del__(self):
+        handle, self._handle = getattr(self, "_handle", None), None
+        if handle:
+            self._lib.vm_free(handle)
+
+    def _signal(self, target):
+        """The library's index of ``target``."""
+        if isinstance(target, tuple):
+            memory, index = target
+            key = ("memory", memory, index)
+            if key not in self._index:
+                scope, var = self._probes[memory]
+                sig = self._lib.vm_find(self._handle, scope.encode(), var.encode(), index)
+                if sig < 0:
+                    raise ValueError(f"{memory}[{index}] is not a public memory word")
+                self._index[key] = sig
+                self._widths.append(self._lib.vm_width(self._handle, sig))
+            return self._index[key]
+        if isinstance(target, str):
+            if target in self._index:
+                return self._index[target]
+            raise ValueError(f"{target!r} is not a port of the design")
+        if isinstance(target, (Value, ValueCastable)):
+            target = id(Value.cast(target))
+        if target in self._ports and self._ports[target] in self._index:
+            return self._index[self._ports[target]]
+        if target in self._probes:
+            key = ("probe", target)
+            if key not in self._index:
+                scope, var = self._probes[target]
+                sig = self._lib.vm_find(self._handle, scope.encode(), var.encode(), 0)
+                if sig < 0:
+                    raise ValueError(f"{target!r} was optimised away or is not public")
+                self._index[key] = sig
+                self._widths.append(self._lib.vm_width(self._handle, sig))
+            return self._index[key]
+        raise ValueError(f"{target!r} is neither a port nor a probe of the design")
+
+    def width(self, target):
+        return self._widths[self._signal(target)]
+
+    def set(self, target, value):
+        """Set an input from now on (the next cycle's edge samples it)."""
+        sig = self._signal(target)
+        self._lib.vm_set(self._handle, sig, _words(int(value), self._widths[sig]))
+
+    def get(self, target):
+        """The value now (after the last cycle run, with the inputs set since)."""
+        sig = self._signal(target)
+        out = (ctypes.c_uint32 * ((self._widths[sig] + 31) // 32))()
+        self._lib.vm_get(self._handle, sig, out)
+        return _int(out)
+
+    def schedule(self, target, edges):
+        """Set an input to each ``(cycle, value)`` of ``edges`` at that cycle (not before
+        the current one)."""
+        sig = self._signal(target)
+        edges = list(edges)
+        if not edges:
+            return
+        if min(cycle for cycle, _ in edges) < self.cycle:
+            raise ValueError(f"cycles must not have passed (now {self.cycle}), not {edges!r}")
+        width = self._widths[sig]
+        cycles = (ctypes.c_int64 * len(edges))(*[cycle for cycle, _ in edges])
+        if width <= 32:
+            mask = (1 << width) - 1
+            values = (ctypes.c_uint32 * len(edges))(*[int(v) & mask for _, v in edges])
+        else:
+            flat = [w for _, v in edges for w in _words(int(v), width)]
+            values = (ctypes.c_uint32 * len(flat))(*flat)
+        self._lib.vm_schedule(self._handle, sig, len(edges), cycles, values)
+
+    def _channel(self, kind, sig, valid=-1, ready=-1):
+        self._lib.vm_channel(self._handle, kind, sig, valid, ready)
+        self._channels.append(sig)
+        self._changes.append([])
+        return self._changes[-1]
+
+    def trace(self, target, *, at_edge=False):
+        """Log the value of ``target`` from the next cycle on: at that cycle, and at every
+        cycle where it differs from the one before, after the edge (or at it). Returns the
+        log, ``[(cycle, value)]``, which each run extends."""
+        return self._channel(int(at_edge), self._signal(target))
+
+    def record(self, stream):
+        """Log the payload of every transfer on ``stream`` (a ``stream.Signature`` port:
+        ``valid`` and ``ready`` both high at an edge). Returns the log, ``[(cycle,
+        payload)]``, which each run extends."""
+        return self._channel(2, self._signal(stream.payload), self._signal(stream.valid),
+                             self._signal(stream.ready))
+
+    def feed(self, stream, items):
+        """Offer each of ``items`` (raw payloads) on ``stream`` (a sink port) in turn, from
+        the next cycle on, ``valid`` high while any is left; an item is taken at an edge that
+        samples ``ready`` high."""
+        key = ("source", id(stream))
+        if key not in self._index:
+            self._index[key] = self._lib.vm_source(
+                self._handle, self._signal(stream.valid), self._signal(stream.payload),
+                self._signal(stream.ready))
+        source, sig = self._index[key], self._signal(stream.payload)
+        words = (self._widths[sig] + 31) // 32
+        flat = []
+        for item in items:
+            flat += list(_words(int(item), self._widths[sig]))
+        self._lib.vm_feed(self._handle, source, (ctypes.c_uint32 * len(flat))(*flat),
+                          len(flat) // words)
+
+    def queued(self, stream):
+        """How many items fed to ``stream`` were not taken yet."""
+        return self._lib.vm_queued(self._handle, self._index[("source", id(stream))])
+
+    def run(self, until, *, changed=(), equal=(), sampled=(), fed=False):
+        """Run to cycle ``until``, or less: to the end of the first cycle at which one of
+        ``changed`` changed, a ``(target, value)`` of ``equal`` holds after the edge or one of
+        ``sampled`` at it, or, with ``fed``, the queues ran empty. Returns the cycle reached
+        (also :attr:`cycle`)."""
+        for target in changed:
+            self._lib.vm_stop(self._handle, 0, self._signal(target), None)
+        for kind, conditions in ((1, equal), (2, sampled)):
+            for target, value in conditions:
+                sig = self._signal(target)
+                self._lib.vm_stop(self._handle, kind, sig, _words(int(value),
+                                                                  self._widths[sig]))
+        self.cycle = self._lib.vm_run(self._handle, until, int(fed), self._clk)
+        self._collect()
+        return self.cycle
+
+    def _collect(self):
+        size = self._lib.vm_log_size(self._handle)
+        if not size:
+            return
+        buf = (ctypes.c_uint32 * size)()
+        self._lib.vm_log_take(self._handle, buf)
+        log = memoryview(buf).cast("B").cast("I")
+        words = [(self._widths[sig] + 31) // 32 for sig in self._channels]
+        k = 0
+        while k < size:
+            cycle, channel = log[k] | log[k + 1] << 32, log[k + 2]
+            n = words[channel]
+            value = log[k + 3] if n == 1 else _int(log[k + 3:k + 3 + n])
+            self._changes[channel].append((cycle, value))
+            k += 3 + n
+
+
+def merge(*logs):
+    """Logs of :meth:`VerilatedModel.trace` (all from the same cycle) as one: ``(cycle,
+    value, ...)`` at every cycle at which one of them changed, each value as of that cycle."""
+    out, now = [], [None] * len(logs)
+    for cycle, k, value in sorted((c, k, v) for k, log in enumerate(logs) for c, v in log):
+        now[k] = value
+        if out and out[-1][0] == cycle:
+            out[-1] = (cycle, *now)
+        else:
+            out.append((cycle, *now))
+    return out
+
+
+def value_at(log, cycle):
+    """The value of a :meth:`VerilatedModel.trace` log at ``cycle``."""
+    k = bisect.bisect_right(log, cycle, key=lambda entry: entry[0]) - 1
+    if k < 0:
+        raise ValueError(f"cycle {cycle} comes before the log's first, {log[:1]!r}")
+    return log[k][1]
+
+
+def outputs(component):
+    """The output ports of ``component``, ``{port name: value}`` in signature order."""
+    return {"__".join(map(str, path)): value
+            for path, member, value in component.signature.flatten(component)
+            if member.flow == wiring.Out}
+
+
+def pysim_tracer(sim, targets, cycles):
+    """Add to the pysim simulation ``sim`` a testbench that logs ``targets`` (values) for
+    ``cycles`` cycles as :meth:`VerilatedModel.trace` does (raw bits, after each edge);
+    returns the logs, filled as the simulation runs, to compare with the model's."""
+    values = [Value.cast(t).as_unsigned() for t in targets]
+    logs = [[] for _ in values]
+
+    async def tracer(ctx):
+        last = [None] * len(values)
+        for cycle in range(cycles):
+            await ctx.tick()
+            for k, value in enumerate(values):
+                now = ctx.get(value)
+                if now != last[k]:
+                    logs[k].append((cycle, now))
+                    last[k] = now
+
+    sim.add_testbench(tracer, background=True)
+    return logs
