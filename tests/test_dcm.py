@@ -1,11 +1,14 @@
-"""The DCM engine in pysim against the bit-accurate model of :mod:`sim.attitude`, update for
-update, on the Fig. 7-like motion with a bias, quantised like the GX1."""
+"""The DCM engine against the bit-accurate model of :mod:`sim.attitude`, update for update, on
+the Fig. 7-like motion with a bias, quantised like the GX1: the long runs in Verilator on the
+emitted Verilog, their first updates in pysim too, which must agree in every matrix word, angle
+and cycle count."""
 
 import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
 from components import rejection
+from gyrostab.verilated import VerilatedModel
 from hdl.dcm_seq import DCMEngine, AttitudeCore
 from hdl.formats import FloatFormat, FixedFormat
 from sim import attitude
@@ -40,7 +43,8 @@ def model_run(fmt, b, rates, dt, angle, renormalize=0):
 
 
 def run_engine(dut, corrected, dt):
-    """Feed the updates; return per update the matrix, the angles and the cycles it took."""
+    """Feed the updates in pysim; return per update the matrix, the angles, the cycles it
+    took and the overflow flag."""
     out = []
 
     async def testbench(ctx):
@@ -69,22 +73,71 @@ def run_engine(dut, corrected, dt):
     return out
 
 
-@pytest.mark.parametrize("architecture, fmt, n, renormalize", [
+def run_engine_verilated(dut, corrected, dt):
+    """:func:`run_engine` on the emitted Verilog in Verilator, the same handshakes on the same
+    cycles (the minimal architecture's matrix read from its register file)."""
+    paper = dut.architecture == "paper"
+    model = VerilatedModel(dut, probes=() if paper else ("rf",))
+    angles, matrix = dut.o.payload.shape(), dut.matrix.shape() if paper else None
+    sample = dut.i.payload.shape()
+    model.set(dut.o.ready, 1)
+    out = []
+    for rates, d in zip(corrected, dt):
+        model.set(dut.i.valid, 1)
+        model.set(dut.i.payload, sample.const({"rates": [int(r) for r in rates],
+                                               "dt": int(d)}).as_bits())
+        model.run(1 << 62, sampled=[(dut.i.ready, 1)])     # tick().until(i.ready)
+        model.set(dut.i.valid, 0)
+        taken = model.cycle
+        if not model.get(dut.o.valid):
+            model.run(1 << 62, equal=[(dut.o.valid, 1)])
+        cycles = 1 + model.cycle - taken
+        o = angles.from_bits(model.get(dut.o.payload))
+        model.run(model.cycle + 1)
+        words = (list(matrix.from_bits(model.get(dut.matrix))) if paper
+                 else [model.get(("rf", k)) for k in range(9)])
+        out.append((words, [o.roll, o.pitch, o.yaw], cycles, model.get(dut.overflow)))
+    return out
+
+
+ENGINES = [
     ("paper", FloatFormat(6, 18), 1000, 0),
     ("paper", FloatFormat(6, 12, "truncate"), 1000, 0),
     ("paper", FloatFormat(6, 18), 1000, 7),
     ("minimal", FloatFormat(6, 18), 1000, 0),
     ("minimal", FloatFormat(5, 10, "truncate"), 150, 0),
     ("minimal", FloatFormat(6, 18), 200, 7),
-], ids=lambda v: str(v))
-def test_engine_matches_the_model(architecture, fmt, n, renormalize):
+]
+
+
+def engine_case(architecture, fmt, n, renormalize):
+    """The model's run and the engine for one case: ``(dut, corrected, dt, c, angles)``."""
     b, angle = 9, FixedFormat(2, 14)
     rates, dt = sensor_samples(22.0, n, b)
     corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle, renormalize)
     dut = DCMEngine(fmt, architecture, angle=angle, renormalize=renormalize,
                     rate_fixed=attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b),
                     dt_fixed=attitude.dt_format(DT_WIDTH, TIME_SCALE))
-    out = run_engine(dut, corrected, dt)
+    return dut, corrected, dt, c, angles
+
+
+@pytest.mark.parametrize("architecture, fmt, n, renormalize", ENGINES, ids=lambda v: str(v))
+def test_engine_begins_as_in_pysim(architecture, fmt, n, renormalize, verilator):
+    """The first updates of each run below (past its first renormalisation, where it has
+    them) in pysim and in Verilator: the same matrix, angles, cycles and overflow flag after
+    each."""
+    prefix = 15 if architecture == "paper" else 8
+    runs = []
+    for run in (run_engine, run_engine_verilated):
+        dut, corrected, dt, _, _ = engine_case(architecture, fmt, n, renormalize)
+        runs.append(run(dut, corrected[:prefix], dt[:prefix]))
+    assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize("architecture, fmt, n, renormalize", ENGINES, ids=lambda v: str(v))
+def test_engine_matches_the_model(architecture, fmt, n, renormalize, verilator):
+    dut, corrected, dt, c, angles = engine_case(architecture, fmt, n, renormalize)
+    out = run_engine_verilated(dut, corrected, dt)
     assert len(out) == n
     for k, (matrix, got_angles, _, overflow) in enumerate(out):
         assert matrix == [int(w) for w in c[k]], f"matrix differs after update {k}"
