@@ -29,7 +29,7 @@ fly: $(STAMP)
 
 ## test: the whole test suite
 test: $(STAMP)
-	$(BIN)/python -m pytest -n $(JOBS) --dist loadgroup -q
+	$(BIN)/python -m pytest -n $(JOBS) --dist loadgroup -q --durations=15
 
 ## verilog: Verilog of every registered block under build/verilog/
 verilog: $(STAMP)

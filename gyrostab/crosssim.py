@@ -26,7 +26,7 @@ from fractions import Fraction
 from amaranth.hdl import Cat
 from amaranth.sim import Simulator
 
-from .verilated import VerilatedModel, merge
+from .verilated import VerilatedModel, merge, value_at
 from .verilog import convert
 from hdl.top import Config, Gyrostab, RECEIVER_CHANNELS, status_layout
 from sim.gx1 import GX1Emulator, FaultInjector
@@ -35,14 +35,14 @@ from sim.gx1 import GX1Emulator, FaultInjector
 __all__ = ["Stimulus", "Trace", "receiver_edges", "record", "replay_pysim", "run_icarus",
            "run_verilator", "SimulatorMissing", "SIMULATORS", "require", "Scenario",
            "SCENARIO", "cross_simulate", "play", "write_events", "icarus_testbench",
-           "read_trace", "GX1Pins"]
+           "read_trace", "GX1Pins", "fly_top_level_verilated"]
 
 
 #: The receiver's frame: every channel's pulse starts together every 20 ms (50 Hz R/C frame).
 FRAME = Fraction(1, 50)
 
 #: The Verilog simulators and the executables each needs.
-SIMULATORS = {"icarus": ("iverilog", "vvp"), "verilator": ("verilator", "make", "g++")}
+SIMULATORS = {"icarus": ("iverilog", "vvp"), "verilator": ("verilator", "g++")}
 
 
 class SimulatorMissing(RuntimeError):
@@ -410,6 +410,59 @@ class GX1Pins:
                     self._before(target)
                 self._wake = self._resume()
         self._listen(until)
+
+
+def fly_top_level_verilated(flight, clk_freq=800_000):
+    """:func:`sim.flight.fly_top_level` on the emitted Verilog in Verilator: the same
+    :class:`sim.flight.TopLevelRig` around it, observing the same values (the internal ones
+    as probes) at the cycles where they change or a strobe among them is high. Returns the
+    same dict."""
+    from sim.flight import TopLevelRig
+
+    require("verilator")
+    rig = TopLevelRig(flight, clk_freq)
+    dut = rig.dut
+    stab, link = dut.stabilisation, dut.link
+    strobes = [link.new, stab.core.o.valid, stab.core.o.ready, stab.o.valid]
+    probes = strobes + [link.rates, link.dt, stab.sticks, stab.clear, stab.o.payload]
+    model = VerilatedModel(dut, name="gyrostab", probes=probes)
+    model.schedule(dut.receiver, rig.receiver_edges)
+    esc, status = model.trace(dut.esc), model.trace(dut.status)
+    logs = {id(v): model.trace(v) for v in probes}
+    armed = status_layout()["armed"].offset
+    done = 0
+
+    def flags(cycle):
+        if cycle < 0:
+            return 0
+        new, valid, ready, o_valid = (value_at(logs[id(v)], cycle) for v in strobes)
+        return (value_at(esc, cycle) | new << 4 | (valid & ready) << 5 | o_valid << 6
+                | (value_at(status, cycle) >> armed & 1) << 7)
+
+    def observe(now):
+        # The cycles from ``done`` to ``now`` at which a flag changed or a strobe was high.
+        nonlocal done
+        cycles = set()
+        new, valid, ready, o_valid = (logs[id(v)] for v in strobes)
+        for log, strobe in [(esc, False), (status, False), (ready, False), (new, True),
+                            (valid, True), (o_valid, True)]:
+            k = max(0, bisect.bisect_right(log, done, key=lambda e: e[0]) - 1)
+            for (cycle, value), (end, _) in zip(log[k:], log[k + 1:] + [(now, None)]):
+                cycles.add(max(cycle, done))
+                if strobe and value:
+                    cycles.update(range(max(cycle, done), min(end, now)))
+        for cycle in sorted(c for c in cycles if c < now):
+            rig.observe(cycle, flags(cycle), flags(cycle - 1),
+                        lambda value: value_at(logs[id(value)], cycle))
+        done = now
+
+    pins = GX1Pins(model, rig.emulator, rx=dut.rx, tx=dut.tx, before_streamer=observe)
+    start = time.perf_counter()
+    pins.run(rig.cycles)
+    observe(rig.cycles)
+    out = rig.finish()
+    out["seconds"] = time.perf_counter() - start
+    return out
 
 
 def _run(command, workdir):

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
+from amaranth.hdl import Cat
 
 from hdl.formats import FixedFormat
 from hdl.top import Config, Gyrostab, StabilisationCore
@@ -43,7 +44,7 @@ from sim.vehicle import PAPER_CLASS
 
 
 __all__ = ["GX1Sensor", "Pilot", "ArmingModel", "ModelController", "PysimController",
-           "Flight", "fly", "BACKENDS", "top_level_config", "fly_top_level",
+           "Flight", "fly", "BACKENDS", "top_level_config", "TopLevelRig", "fly_top_level",
            "check_top_level"]
 
 
@@ -380,12 +381,108 @@ def top_level_config(config, clk_freq=800_000):
     return replace(reduced, gains=design(span=reduced.esc_span).gains)
 
 
+class TopLevelRig:
+    """Backend 3's world around the top level, whatever simulates the gateware: the vehicle,
+    flown by the pulse widths read off the ESC pins (each taking effect at its pulse's end);
+    the GX1 emulator, its rates the vehicle's when it builds each packet; the pilot's pulses
+    on the receiver pins; and what the run observed (:func:`fly_top_level` describes it).
+
+    A simulator runs :attr:`dut` with :attr:`emulator` on its serial pins and
+    :attr:`receiver_edges` on its receiver pins for :attr:`cycles` cycles, calls
+    :meth:`observe` for every cycle (in order; it may skip a cycle whose :meth:`flags` are all
+    zero and equal to the cycle before's) before the emulator builds a packet at a later
+    cycle, and :meth:`finish` at the end.
+    """
+    def __init__(self, flight, clk_freq=800_000):
+        from gyrostab.crosssim import receiver_edges
+        from sim.gx1 import GX1Emulator
+
+        self.clk_freq = clk_freq
+        self.config = c = top_level_config(flight.config, clk_freq)
+        self.dut = Gyrostab(c)
+        self.cycles = round(flight.duration * clk_freq)
+        self.vehicle = Quadrotor(step=flight.vehicle_step)
+        self.vehicle.reset(motors=(0.0,) * 4, grounded=True)
+        self._escs, self._events = [0.0] * 4, []  # the ESC commands, and their changes to come
+        self._rise, self._armed = [None] * 4, [False] * 4
+        self.out = {"pulses": [], "datasets": [], "snapshots": [], "commands": [], "true": [],
+                    "cycles": self.cycles, "config": c}
+        self.emulator = GX1Emulator(clk_freq, c.baud, rate_source=self._rates,
+                                    period=1 / Fraction(c.sample_rate),
+                                    tick_period=c.tick_period)
+        self.emulator.stop_at(flight.duration)
+
+        def sticks(t):
+            if any(a <= t < b for a, b in flight.losses):
+                return None
+            return flight.pilot.widths(t, 0.0, 0.0)
+
+        self.receiver_edges = receiver_edges(clk_freq, sticks, self.cycles)
+
+    def _advance_to(self, t):
+        events, escs, vehicle = self._events, self._escs, self.vehicle
+        while events and events[0][0] <= t:
+            when, motor, command = events.pop(0)
+            vehicle.advance(escs, max(0.0, when - vehicle.t))
+            escs[motor] = command
+        vehicle.advance(escs, max(0.0, t - vehicle.t))
+
+    def _rates(self, t):
+        self._advance_to(t)
+        self.out["true"].append((t, self.vehicle.euler))
+        return self.vehicle.rates
+
+    def flags(self):
+        """The values a cycle's observation looks at first, as bits 0-7 of its ``flags``:
+        the ESC pins (bits 0-3), the link's ``new``, the attitude core's output handshake
+        (``valid`` and ``ready``, bit 5), the StabilisationCore's output ``valid``, the
+        status's ``armed``."""
+        dut = self.dut
+        stab, link = dut.stabilisation, dut.link
+        return Cat(dut.esc, link.new, stab.core.o.valid & stab.core.o.ready, stab.o.valid,
+                   dut.status.armed)
+
+    def observe(self, cycle, flags, before, read):
+        """Cycle ``cycle``'s values after its edge: ``flags`` (:meth:`flags`; ``before``, the
+        cycle before's, 0 before cycle 0) and ``read(value)``, the raw bits of a value of
+        :attr:`dut`."""
+        dut, out = self.dut, self.out
+        stab, link = dut.stabilisation, dut.link
+        if flags >> 4 & 1:
+            rates = link.rates.shape().from_bits(read(link.rates))
+            out["datasets"].append((tuple(rates[a] for a in range(3)), read(link.dt)))
+        if flags >> 5 & 1:
+            sticks = stab.sticks.shape().from_bits(read(stab.sticks))
+            out["snapshots"].append((tuple(sticks[a] for a in range(4)),
+                                     bool(read(stab.clear))))
+        if flags >> 6 & 1:
+            payload = stab.o.payload.shape().from_bits(read(stab.o.payload))
+            out["commands"].append((cycle, [int(m) for m in payload.motors]))
+        rise, armed = self._rise, self._armed
+        for k in range(4):
+            high = flags >> k & 1
+            if high and rise[k] is None:
+                rise[k], armed[k] = cycle, bool(before >> 7 & 1)
+            elif not high and rise[k] is not None:
+                width = cycle - rise[k]
+                out["pulses"].append((k, rise[k], width, armed[k]))
+                self._events.append((cycle / self.clk_freq, k,
+                                     esc_command(width / self.clk_freq)))
+                rise[k] = None
+
+    def finish(self):
+        """The end of the run: the vehicle flown to it."""
+        self._advance_to(self.cycles / self.clk_freq)
+        return self.out
+
+
 def fly_top_level(flight, clk_freq=800_000):
     """Backend 3: the whole top level (:class:`hdl.top.Gyrostab`: UART, GX1 link, receiver
     capture, arming, the StabilisationCore, the ESC outputs) in pysim at ``clk_freq``, with
     the GX1 emulator on its serial pins (its rates the vehicle's, when it builds each
     packet), the pilot's pulses on the receiver pins, and the vehicle flown by the pulse
-    widths it reads off the ESC pins (each width taking effect at its pulse's end).
+    widths it reads off the ESC pins (each width taking effect at its pulse's end)
+    (:class:`TopLevelRig`).
 
     Returns a dict: ``pulses`` ``[(motor, first cycle high, cycles high, armed the cycle
     before)]``, ``datasets``
@@ -393,78 +490,29 @@ def fly_top_level(flight, clk_freq=800_000):
     clear as it took each update), ``commands`` (``(cycle, motors)`` as each update's
     commands came out), ``true`` (the vehicle's attitude at each packet), ``cycles``,
     ``seconds``, ``config``. :func:`check_top_level` compares it with backend 1."""
-    from amaranth.hdl import Cat
+    from amaranth.hdl import Value
     from amaranth.sim import Simulator
-    from gyrostab.crosssim import play, receiver_edges
-    from sim.gx1 import GX1Emulator
+    from gyrostab.crosssim import play
 
-    c = top_level_config(flight.config, clk_freq)
-    dut = Gyrostab(c)
-    stab, link = dut.stabilisation, dut.link
-    cycles = round(flight.duration * clk_freq)
-    vehicle = Quadrotor(step=flight.vehicle_step)
-    vehicle.reset(motors=(0.0,) * 4, grounded=True)
-    escs, events = [0.0] * 4, []        # the ESC commands, and their changes to come
-    out = {"pulses": [], "datasets": [], "snapshots": [], "commands": [], "true": [],
-           "cycles": cycles, "config": c}
-
-    def advance_to(t):
-        while events and events[0][0] <= t:
-            when, motor, command = events.pop(0)
-            vehicle.advance(escs, max(0.0, when - vehicle.t))
-            escs[motor] = command
-        vehicle.advance(escs, max(0.0, t - vehicle.t))
-
-    def rates(t):
-        advance_to(t)
-        out["true"].append((t, vehicle.euler))
-        return vehicle.rates
-
-    def sticks(t):
-        if any(a <= t < b for a, b in flight.losses):
-            return None
-        return flight.pilot.widths(t, 0.0, 0.0)
-
-    emulator = GX1Emulator(clk_freq, c.baud, rate_source=rates,
-                           period=1 / Fraction(c.sample_rate), tick_period=c.tick_period)
-    emulator.stop_at(flight.duration)
-    pins = receiver_edges(clk_freq, sticks, cycles)
+    rig = TopLevelRig(flight, clk_freq)
+    dut = rig.dut
 
     async def testbench(ctx):
-        flags = Cat(dut.esc, link.new, stab.core.o.valid & stab.core.o.ready, stab.o.valid,
-                    dut.status.armed)
-        rise, armed = [None] * 4, [False] * 4
+        flags = rig.flags()
         f = 0
-        for cycle in range(cycles):
+        for cycle in range(rig.cycles):
             await ctx.tick()
             before, f = f, ctx.get(flags)
-            if f >> 4 & 1:
-                out["datasets"].append((tuple(ctx.get(link.rates[a]) for a in range(3)),
-                                        ctx.get(link.dt)))
-            if f >> 5 & 1:
-                out["snapshots"].append((tuple(ctx.get(stab.sticks[a]) for a in range(4)),
-                                         bool(ctx.get(stab.clear))))
-            if f >> 6 & 1:
-                payload = ctx.get(stab.o.payload)
-                out["commands"].append((cycle, [int(m) for m in payload.motors]))
-            for k in range(4):
-                high = f >> k & 1
-                if high and rise[k] is None:
-                    rise[k], armed[k] = cycle, bool(before >> 7 & 1)
-                elif not high and rise[k] is not None:
-                    width = cycle - rise[k]
-                    out["pulses"].append((k, rise[k], width, armed[k]))
-                    events.append((cycle / clk_freq, k, esc_command(width / clk_freq)))
-                    rise[k] = None
-        advance_to(cycles / clk_freq)
+            rig.observe(cycle, f, before, lambda value: ctx.get(Value.cast(value)))
 
     sim = Simulator(dut)
     sim.add_clock(1e-6)
-    emulator.add_to(sim, rx=dut.rx, tx=dut.tx)
-    sim.add_process(play(dut.receiver, pins))
+    rig.emulator.add_to(sim, rx=dut.rx, tx=dut.tx)
+    sim.add_process(play(dut.receiver, rig.receiver_edges))
     sim.add_testbench(testbench)
     start = time.perf_counter()
     sim.run()
+    out = rig.finish()
     out["seconds"] = time.perf_counter() - start
     return out
 

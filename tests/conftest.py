@@ -1,8 +1,11 @@
 """Fixtures shared by the test modules."""
 
+import os
+
 import pytest
 
 from gyrostab.crosssim import SimulatorMissing, require
+from gyrostab.verilated import CACHE_VARIABLE
 
 
 def _simulator(name):
@@ -10,6 +13,29 @@ def _simulator(name):
         require(name)
     except SimulatorMissing as error:
         pytest.fail(f"cannot run: {error}", pytrace=False)
+
+
+def shared_directory(tmp_path_factory, name):
+    """A directory of this test run that every pytest-xdist worker shares."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent                  # the run's directory, above the workers' own
+    path = base / name
+    path.mkdir(exist_ok=True)
+    return path
+
+
+@pytest.fixture(scope="session", autouse=True)
+def verilator_cache(tmp_path_factory):
+    """Verilator builds are shared by the whole run: a design (the hash of its Verilog) is
+    built once, whichever worker needs it first (gyrostab.verilated locks the cache)."""
+    previous = os.environ.get(CACHE_VARIABLE)
+    os.environ[CACHE_VARIABLE] = str(shared_directory(tmp_path_factory, "verilator"))
+    yield
+    if previous is None:
+        del os.environ[CACHE_VARIABLE]
+    else:
+        os.environ[CACHE_VARIABLE] = previous
 
 
 @pytest.fixture

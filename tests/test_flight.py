@@ -138,18 +138,36 @@ def test_scenario_errors(tmp_path):
         ValueError, "backend must be one of model, pysim, not 'fpga'")
 
 
-def test_top_level_backend_gives_the_models_pulse_widths():
-    """Backend 3: the whole top level at 800 kHz (UART, receiver, arming, PWM pins), the
-    vehicle flown off its ESC pins. Every update's commands equal the model's on the data
-    sets and sticks the gateware took, and every pulse is 1 ms plus the model's command."""
-    from sim.flight import check_top_level, fly_top_level
+def top_level_flight(duration=0.4):
     config = Config(init_period=Fraction(1, 20))            # 2**5 samples, 96 ms
     ready = float((1 << config.bias_bits) / Fraction(config.sample_rate))
-    flight = Flight(duration=0.4, config=config, seed=3,
-                    pilot=Pilot(arm_at=ready + 0.03, throttle_ramp=0.1, throttle_delay=0.02,
-                                sticks=lambda t: (5.0 if t > 0.3 else 0.0, 0.0, 0.0),
-                                scale_deg=config.sticks.scale_degrees))
-    run = fly_top_level(flight)
+    return Flight(duration=duration, config=config, seed=3,
+                  pilot=Pilot(arm_at=ready + 0.03, throttle_ramp=0.1, throttle_delay=0.02,
+                              sticks=lambda t: (5.0 if t > 0.3 else 0.0, 0.0, 0.0),
+                              scale_deg=config.sticks.scale_degrees))
+
+
+def test_top_level_flight_begins_as_in_pysim(verilator):
+    """The first 0.15 s of the flight below (the initialisation, arming, the first pulses
+    and updates) in pysim and in Verilator: the same pulses, data sets, snapshots, commands
+    and vehicle, on the same cycles."""
+    from gyrostab.crosssim import fly_top_level_verilated
+    from sim.flight import fly_top_level
+    runs = [fly(top_level_flight(0.15)) for fly in (fly_top_level, fly_top_level_verilated)]
+    for run in runs:
+        del run["seconds"]
+    assert runs[0] == runs[1]
+    assert any(armed for *_, armed in runs[0]["pulses"]) and len(runs[0]["commands"]) > 10
+
+
+def test_top_level_backend_gives_the_models_pulse_widths(verilator):
+    """Backend 3, in Verilator: the whole top level at 800 kHz (UART, receiver, arming, PWM
+    pins), the vehicle flown off its ESC pins. Every update's commands equal the model's on
+    the data sets and sticks the gateware took, and every pulse is 1 ms plus the model's
+    command."""
+    from gyrostab.crosssim import fly_top_level_verilated
+    from sim.flight import check_top_level
+    run = fly_top_level_verilated(top_level_flight())
     updates, pulses = check_top_level(run)
     assert updates > 80 and pulses > 30
     # Rolled right by the stick: the left motor pushes harder than the right.

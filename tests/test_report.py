@@ -40,12 +40,15 @@ def test_groups_sum_the_blocks_they_name():
     assert all(set(g.blocks) <= names for g in GROUPS)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def report(tmp_path_factory):
+    """Every block synthesised once per run: the tests that read the report share one
+    pytest-xdist worker (their xdist_group), and this session's fixture."""
     return run_report(str(tmp_path_factory.mktemp("synth")))
 
 
 @pytest.mark.synth
+@pytest.mark.xdist_group("synth")
 def test_report_covers_every_block(report, tmp_path):
     assert [e["name"] for e in report["blocks"]] == [b.name for b in BLOCKS]
     write_report(report, str(tmp_path))
@@ -64,6 +67,7 @@ def test_report_covers_every_block(report, tmp_path):
 
 
 @pytest.mark.synth
+@pytest.mark.xdist_group("synth")
 def test_float_multiplier_uses_exactly_one_mult18x18(report):
     # Table 3: the float multiply takes one 18x18 multiplier; the adders take none.
     entries = {e["name"]: e for e in report["blocks"]}
@@ -75,6 +79,7 @@ def test_float_multiplier_uses_exactly_one_mult18x18(report):
 
 
 @pytest.mark.synth
+@pytest.mark.xdist_group("synth")
 def test_readme_table_is_the_reports(report):
     with open(os.path.join(ROOT, "README.md")) as f:
         text = f.read()
