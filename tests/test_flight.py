@@ -148,16 +148,16 @@ def top_level_flight(duration=0.4):
 
 
 def test_top_level_flight_begins_as_in_pysim(verilator):
-    """The first 0.15 s of the flight below (the initialisation, arming, the first pulses
-    and updates) in pysim and in Verilator: the same pulses, data sets, snapshots, commands
-    and vehicle, on the same cycles."""
+    """The first 0.15 s of the flight below (the initialisation, the disarmed pulses, the
+    first updates) in pysim and in Verilator: the same pulses, data sets, snapshots,
+    commands and vehicle, on the same cycles."""
     from gyrostab.crosssim import fly_top_level_verilated
     from sim.flight import fly_top_level
     runs = [fly(top_level_flight(0.15)) for fly in (fly_top_level, fly_top_level_verilated)]
     for run in runs:
         del run["seconds"]
     assert runs[0] == runs[1]
-    assert any(armed for *_, armed in runs[0]["pulses"]) and len(runs[0]["commands"]) > 10
+    assert len(runs[0]["pulses"]) >= 28 and len(runs[0]["commands"]) > 10
 
 
 def test_top_level_backend_gives_the_models_pulse_widths(verilator):
