@@ -37,14 +37,14 @@ import subprocess
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 
-from amaranth.hdl import Value, ValueCastable
+from amaranth.hdl import ClockSignal, Elaboratable, Module, Signal, Value, ValueCastable
 from amaranth.lib import wiring
 
 from .verilog import convert_with_names
 
 
-__all__ = ["VerilatedModel", "merge", "value_at", "outputs", "pysim_tracer", "cache_directory",
-           "CACHE_VARIABLE", "mangle"]
+__all__ = ["VerilatedModel", "merge", "value_at", "outputs", "Timestamped", "pysim_tracer",
+           "cache_directory", "CACHE_VARIABLE", "mangle"]
 
 
 #: The environment variable naming the build cache (default: a directory per process).
@@ -777,22 +777,46 @@ def outputs(component):
             if member.flow == wiring.Out}
 
 
-def pysim_tracer(sim, targets, cycles):
-    """Add to the pysim simulation ``sim`` a testbench that logs ``targets`` (values) for
-    ``cycles`` cycles as :meth:`VerilatedModel.trace` does (raw bits, after each edge);
-    returns the logs, filled as the simulation runs, to compare with the model's."""
-    values = [Value.cast(t).as_unsigned() for t in targets]
-    logs = [[] for _ in values]
+class Timestamped(Elaboratable):
+    """A pysim top level for :func:`pysim_tracer`: ``component`` (as submodule ``dut``), a
+    count of the clock's edges and the clock's level."""
+    def __init__(self, component):
+        self.component = component
+        self.edges = Signal(64)
+        self.clk = Signal()
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.dut = self.component
+        m.d.sync += self.edges.eq(self.edges + 1)
+        m.d.comb += self.clk.eq(ClockSignal())
+        return m
+
+
+def pysim_tracer(sim, top, targets):
+    """Add to the pysim simulation ``sim`` of ``top`` (a :class:`Timestamped`) a process
+    that logs ``targets`` (values of its component) as :meth:`VerilatedModel.trace` does:
+    raw bits after each edge, at the first cycle and where they change. It wakes only when
+    they change, not every cycle: a change with the clock high follows edge ``edges - 1``,
+    one with it low (an input between edges) shows after edge ``edges``. So inputs a traced
+    value follows combinationally must change between edges (from processes at whole
+    cycles, as :func:`gyrostab.crosssim.play` does), not right after an edge from a
+    testbench. Returns the logs, filled as the simulation runs."""
+    values = [Value.cast(t) for t in targets]
+    masks = [(1 << len(v)) - 1 for v in values]
+    logs = [[(0, v.init & mask)] for v, mask in zip(values, masks)]
 
     async def tracer(ctx):
-        last = [None] * len(values)
-        for cycle in range(cycles):
-            await ctx.tick()
-            for k, value in enumerate(values):
-                now = ctx.get(value)
-                if now != last[k]:
-                    logs[k].append((cycle, now))
-                    last[k] = now
+        async for *now, clk, edges in ctx.changed(*values).sample(top.clk, top.edges):
+            cycle = edges - 1 if clk else edges
+            for log, value, mask in zip(logs, now, masks):
+                value &= mask
+                if log[-1][0] == cycle:
+                    log[-1] = (cycle, value)
+                    if len(log) > 1 and log[-2][1] == value:
+                        log.pop()
+                elif log[-1][1] != value:
+                    log.append((cycle, value))
 
-    sim.add_testbench(tracer, background=True)
+    sim.add_process(tracer)
     return logs

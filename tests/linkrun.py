@@ -11,7 +11,8 @@ from fractions import Fraction
 from amaranth.sim import Simulator
 
 from gyrostab.crosssim import GX1Pins
-from gyrostab.verilated import VerilatedModel, outputs as output_ports, pysim_tracer, value_at
+from gyrostab.verilated import (VerilatedModel, Timestamped, outputs as output_ports,
+                                pysim_tracer, value_at)
 from hdl.uart_gx1 import WORDS
 
 
@@ -44,7 +45,7 @@ QUIET = Fraction(1, 100)
 def run_link(dut, emulator, seconds, *, outputs=False):
     """Simulate ``dut`` with ``emulator`` on its pins: the emulator starts nothing new after
     ``seconds``, and the run ends :data:`QUIET` later. With ``outputs``, ``run.outputs`` logs
-    every output port at every cycle (:func:`gyrostab.verilated.pysim_tracer`)."""
+    every output port's changes (:func:`gyrostab.verilated.pysim_tracer`)."""
     run = Run()
     emulator.stop_at(seconds)
 
@@ -68,11 +69,12 @@ def run_link(dut, emulator, seconds, *, outputs=False):
         for name in COUNTERS:
             run.counters[name] = ctx.get(getattr(dut, name))
 
-    sim = Simulator(dut)
+    top = Timestamped(dut) if outputs else dut
+    sim = Simulator(top)
     sim.add_clock(1e-6)
     emulator.add_to(sim, rx=dut.rx, tx=dut.tx)
     if outputs:
-        run.outputs = pysim_tracer(sim, list(output_ports(dut).values()), run_cycles(seconds))
+        run.outputs = pysim_tracer(sim, top, list(output_ports(dut).values()))
     for bench in (words, sets, status):
         sim.add_testbench(bench, background=True)
     sim.add_testbench(main)

@@ -10,7 +10,9 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 from amaranth.sim import Simulator
 
-from gyrostab.verilated import VerilatedModel, mangle, merge, value_at, pysim_tracer
+from gyrostab.crosssim import play
+from gyrostab.verilated import (VerilatedModel, Timestamped, mangle, merge, value_at,
+                                pysim_tracer)
 from gyrostab.verilog import convert, convert_with_names
 
 
@@ -60,25 +62,23 @@ def run_pysim(cycles):
             await ctx.tick().until(dut.i.ready)
         ctx.set(dut.i.valid, 0)
 
-    async def pins(ctx):
+    async def sink(ctx):
         for cycle in range(cycles):
-            ready = dict(READY).get(cycle)
-            if ready is not None:
-                ctx.set(dut.o.ready, ready)
-            pulse = dict(PULSE).get(cycle)
-            if pulse is not None:
-                ctx.set(dut.pulse, pulse)
             _, _, valid, rdy, payload = await ctx.tick().sample(dut.o.valid, dut.o.ready,
                                                                  dut.o.payload)
             if valid and rdy:
                 taken.append((cycle, payload))
         outputs.append([ctx.get(dut.history.data[k]) for k in range(4)])
 
-    sim = Simulator(dut)
+    top = Timestamped(dut)
+    sim = Simulator(top)
     sim.add_clock(1e-6)
-    logs = pysim_tracer(sim, [dut.edges, dut.new, dut.total], cycles)
+    # Inputs from processes at whole cycles, as the tracer needs (i.ready follows o.ready).
+    sim.add_process(play(dut.o.ready, READY))
+    sim.add_process(play(dut.pulse, PULSE))
+    logs = pysim_tracer(sim, top, [dut.edges, dut.new, dut.total, dut.i.ready])
     sim.add_testbench(source, background=True)
-    sim.add_testbench(pins)
+    sim.add_testbench(sink)
     sim.run()
     return taken, logs, outputs[0]
 
@@ -90,7 +90,7 @@ def test_verilated_model_equals_pysim(verilator):
     model.schedule(dut.o.ready, READY)
     model.schedule(dut.pulse, PULSE)
     taken = model.record(dut.o)
-    logs = [model.trace(v) for v in (dut.edges, dut.new, dut.total)]
+    logs = [model.trace(v) for v in (dut.edges, dut.new, dut.total, dut.i.ready)]
     model.feed(dut.i, ITEMS)
     assert model.run(1000, fed=True) < 150 and model.queued(dut.i) == 0
     model.run(150)
