@@ -15,7 +15,6 @@ time ``k`` (in cycles); an input event of cycle ``c`` is applied at time ``c``, 
 before the next input event.
 """
 
-import bisect
 import os
 import shutil
 import subprocess
@@ -26,7 +25,7 @@ from fractions import Fraction
 from amaranth.hdl import Cat
 from amaranth.sim import Simulator
 
-from .verilated import VerilatedModel, merge, value_at
+from .verilated import VerilatedModel, merge
 from .verilog import convert
 from hdl.top import Config, Gyrostab, RECEIVER_CHANNELS, status_layout
 from sim.gx1 import GX1Emulator, FaultInjector
@@ -35,7 +34,7 @@ from sim.gx1 import GX1Emulator, FaultInjector
 __all__ = ["Stimulus", "Trace", "receiver_edges", "record", "replay_pysim", "run_icarus",
            "run_verilator", "SimulatorMissing", "SIMULATORS", "require", "Scenario",
            "SCENARIO", "cross_simulate", "play", "write_events", "icarus_testbench",
-           "read_trace", "GX1Pins", "fly_top_level_verilated"]
+           "read_trace"]
 
 
 #: The receiver's frame: every channel's pulse starts together every 20 ms (50 Hz R/C frame).
@@ -342,127 +341,6 @@ def run_verilator(config, stimulus, workdir=None):
     model.schedule(dut.receiver, [(c, pins) for c, _, pins in stimulus.events])
     trace = Trace.from_model(model, dut, stimulus.cycles)
     return trace, built - start, time.perf_counter() - built
-
-
-class GX1Pins:
-    """The GX1 emulator (:class:`sim.gx1.GX1Emulator`) on the serial pins of a
-    :class:`gyrostab.verilated.VerilatedModel`: its processes run against the model's log of
-    ``tx`` and schedule their levels on ``rx``, with the timing of its pysim adapter (a
-    sample at whole cycle ``s`` reads ``tx`` after edge ``s - 1``, and comes before what the
-    streamer does at ``s``).
-
-    :meth:`run` advances the model to a cycle, stopping only where the streamer resumes;
-    ``before_streamer(cycle)``, if given, is called there first (a model of the world the
-    sensor measures can catch up with the design's outputs).
-    """
-    def __init__(self, model, emulator, *, rx, tx, before_streamer=None):
-        self._model, self._emulator, self._rx = model, emulator, rx
-        self._tx = model.trace(tx)
-        self._before = before_streamer
-        self._streamer = emulator.streamer()
-        self._listener = emulator.listener()
-        self._request = next(self._listener)    # None: waiting for a falling edge
-        self._edge = None                       # the falling edge being sampled from
-        self._free = 0                          # whole cycle of the listener's last sample
-        self._played = 0
-        self._wake = self._resume()
-
-    def _resume(self):
-        try:
-            wake = next(self._streamer)
-        except StopIteration:
-            wake = None
-        edges = self._emulator.rx_edges
-        self._model.schedule(self._rx, edges[self._played:])
-        self._played = len(edges)
-        return wake
-
-    def _level(self, cycle):
-        k = bisect.bisect_right(self._tx, cycle, key=lambda e: e[0]) - 1
-        return self._tx[k][1] if k >= 0 else 1
-
-    def _listen(self, now):
-        """Give the listener the samples it takes up to whole cycle ``now``."""
-        while True:
-            if self._request is None:
-                # tx idles high: a change to 0 is a falling edge.
-                k = bisect.bisect_left(self._tx, self._free, key=lambda e: e[0])
-                falls = [c for c, level in self._tx[k:] if not level and c < now]
-                if not falls:
-                    return
-                self._edge = falls[0]
-                self._request = self._listener.send(None)
-            else:
-                at = self._edge + self._request
-                if at + 1 > now:
-                    return
-                self._free = at + 1
-                self._request = self._listener.send(self._level(at))
-
-    def run(self, until):
-        """Run the model to cycle ``until`` with the sensor on its pins."""
-        while self._model.cycle < until:
-            target = until if self._wake is None else min(self._wake, until)
-            self._model.run(target)
-            self._listen(target)
-            if target == self._wake and target < until:
-                if self._before is not None:
-                    self._before(target)
-                self._wake = self._resume()
-        self._listen(until)
-
-
-def fly_top_level_verilated(flight, clk_freq=800_000):
-    """:func:`sim.flight.fly_top_level` on the emitted Verilog in Verilator: the same
-    :class:`sim.flight.TopLevelRig` around it, observing the same values (the internal ones
-    as probes) at the cycles where they change or a strobe among them is high. Returns the
-    same dict."""
-    from sim.flight import TopLevelRig
-
-    require("verilator")
-    rig = TopLevelRig(flight, clk_freq)
-    dut = rig.dut
-    stab, link = dut.stabilisation, dut.link
-    strobes = [link.new, stab.core.o.valid, stab.core.o.ready, stab.o.valid]
-    probes = strobes + [link.rates, link.dt, stab.sticks, stab.clear, stab.o.payload]
-    model = VerilatedModel(dut, name="gyrostab", probes=probes)
-    model.schedule(dut.receiver, rig.receiver_edges)
-    esc, status = model.trace(dut.esc), model.trace(dut.status)
-    logs = {id(v): model.trace(v) for v in probes}
-    armed = status_layout()["armed"].offset
-    done = 0
-
-    def flags(cycle):
-        if cycle < 0:
-            return 0
-        new, valid, ready, o_valid = (value_at(logs[id(v)], cycle) for v in strobes)
-        return (value_at(esc, cycle) | new << 4 | (valid & ready) << 5 | o_valid << 6
-                | (value_at(status, cycle) >> armed & 1) << 7)
-
-    def observe(now):
-        # The cycles from ``done`` to ``now`` at which a flag changed or a strobe was high.
-        nonlocal done
-        cycles = set()
-        new, valid, ready, o_valid = (logs[id(v)] for v in strobes)
-        for log, strobe in [(esc, False), (status, False), (ready, False), (new, True),
-                            (valid, True), (o_valid, True)]:
-            k = max(0, bisect.bisect_right(log, done, key=lambda e: e[0]) - 1)
-            for (cycle, value), (end, _) in zip(log[k:], log[k + 1:] + [(now, None)]):
-                cycles.add(max(cycle, done))
-                if strobe and value:
-                    cycles.update(range(max(cycle, done), min(end, now)))
-        for cycle in sorted(c for c in cycles if c < now):
-            rig.observe(cycle, flags(cycle), flags(cycle - 1),
-                        lambda value: value_at(logs[id(value)], cycle))
-        done = now
-
-    pins = GX1Pins(model, rig.emulator, rx=dut.rx, tx=dut.tx, before_streamer=observe)
-    start = time.perf_counter()
-    pins.run(rig.cycles)
-    observe(rig.cycles)
-    out = rig.finish()
-    out["seconds"] = time.perf_counter() - start
-    return out
 
 
 def _run(command, workdir):

@@ -10,7 +10,7 @@ from fractions import Fraction
 
 from amaranth.sim import Simulator
 
-from gyrostab.crosssim import GX1Pins
+from gyrostab.cosim import GX1Pins
 from gyrostab.verilated import (VerilatedModel, Timestamped, outputs as output_ports,
                                 pysim_tracer, value_at)
 from hdl.uart_gx1 import WORDS

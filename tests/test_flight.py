@@ -151,7 +151,7 @@ def test_top_level_flight_begins_as_in_pysim(verilator):
     """The first 0.15 s of the flight below (the initialisation, the disarmed pulses, the
     first updates) in pysim and in Verilator: the same pulses, data sets, snapshots,
     commands and vehicle, on the same cycles."""
-    from gyrostab.crosssim import fly_top_level_verilated
+    from gyrostab.cosim import fly_top_level_verilated
     from sim.flight import fly_top_level
     runs = [fly(top_level_flight(0.15)) for fly in (fly_top_level, fly_top_level_verilated)]
     for run in runs:
@@ -165,7 +165,7 @@ def test_top_level_backend_gives_the_models_pulse_widths(verilator):
     pins), the vehicle flown off its ESC pins. Every update's commands equal the model's on
     the data sets and sticks the gateware took, and every pulse is 1 ms plus the model's
     command."""
-    from gyrostab.crosssim import fly_top_level_verilated
+    from gyrostab.cosim import fly_top_level_verilated
     from sim.flight import check_top_level
     run = fly_top_level_verilated(top_level_flight())
     updates, pulses = check_top_level(run)
