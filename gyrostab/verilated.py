@@ -433,6 +433,7 @@ def _runtime(cache, jobs):
     with _Lock(path + ".lock"):
         if not os.path.isdir(path):
             work = path + f".{os.getpid()}"
+            shutil.rmtree(work, ignore_errors=True)
             os.makedirs(work)
             include = os.path.join(root, "include")
             with ThreadPoolExecutor(jobs) as pool:

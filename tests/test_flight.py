@@ -1,7 +1,8 @@
 """The closed loop: the backends agree bit for bit on a common flight (the project's main
-test), and the flights behave: hover is stable, a 5 degree roll step settles within the
-bounds the design sets, the five-minute hover stays within the stick scale, and failsafe
-drives the motors to the failsafe width."""
+test; the gateware in Verilator, its first updates in pysim too), and the flights behave:
+hover is stable, a 5 degree roll step settles within the bounds the design sets, the
+five-minute hover stays within the stick scale, and failsafe drives the motors to the
+failsafe width."""
 
 from fractions import Fraction
 
@@ -9,8 +10,9 @@ import numpy as np
 import pytest
 
 from components import rejection
+from gyrostab.cosim import VerilatedController
 from hdl.top import Config
-from sim.flight import Flight, GX1Sensor, Pilot, fly
+from sim.flight import Flight, GX1Sensor, ModelController, Pilot, PysimController, fly
 from sim.flightlog import summarise
 from sim.gyronoise import COUNT
 from sim.scenario import load
@@ -29,18 +31,67 @@ def _common(architecture, duration, init_period):
                               scale_deg=config.sticks.scale_degrees))
 
 
-@pytest.mark.parametrize("architecture, duration, init_period", [
+COMMON = [
     ("paper", 4.5, Fraction(1)),        # 1.54 s of initialisation, 2.9 s of flight
     ("minimal", 1.6, Fraction(1, 2)),   # 0.77 s and 0.8 s: its updates take 10x the cycles
-])
-def test_model_and_pysim_backends_agree(architecture, duration, init_period):
+]
+
+
+class Replay:
+    """Requests to a controller, replayed as a flight: :meth:`steps` yields them and returns
+    the controller's replies."""
+    def __init__(self, requests):
+        self.requests = requests
+
+    def steps(self):
+        replies = []
+        for request in self.requests:
+            replies.append((yield request))
+        return replies
+
+
+def model_transactions(flight):
+    """The model's flight as ``(log, requests, replies)``."""
+    controller = ModelController(flight.config)
+    steps, requests, replies, reply = flight.steps(), [], [], None
+    try:
+        while True:
+            requests.append(steps.send(reply))
+            reply = controller.update(*requests[-1])
+            replies.append(reply)
+    except StopIteration as stop:
+        return stop.value, requests, replies
+
+
+@pytest.mark.parametrize("architecture, duration, init_period", COMMON)
+def test_pysim_backend_begins_as_verilator(architecture, duration, init_period, verilator):
+    """The common flight's first data sets (the initialisation and 60 updates) through the
+    StabilisationCore in pysim and in Verilator: the same replies after the same cycles,
+    the model's motor commands."""
+    flight = _common(architecture, duration, init_period)
+    _, requests, replies = model_transactions(flight)
+    prefix = Replay(requests[:(1 << flight.config.bias_bits) + 60])
+    runs = []
+    for backend in (PysimController, VerilatedController):
+        controller = backend(flight.config)
+        runs.append((controller.run(prefix), controller.cycles))
+    assert runs[0] == runs[1]
+    got = [r for r in runs[0][0] if r is not None]
+    assert len(got) == 60
+    assert [r[0] for r in got] == [list(r[0]) for r in replies[:len(prefix.requests)] if r]
+
+
+@pytest.mark.parametrize("architecture, duration, init_period", COMMON)
+def test_model_and_verilator_backends_agree(architecture, duration, init_period, verilator):
+    """The project's main test, in Verilator: the model and the gateware fly the same
+    flight, bit for bit."""
     flight = _common(architecture, duration, init_period)
     model, _ = fly(flight, "model")
-    gateware, _ = fly(flight, "pysim")
+    gateware = VerilatedController(flight.config).run(flight)
     commands = [m for m in model["motors"] if m is not None]
     assert len(commands) > 200
     for k, (a, b) in enumerate(zip(model["motors"], gateware["motors"])):
-        assert a == b, f"update {k}: model {a}, pysim {b}"
+        assert a == b, f"update {k}: model {a}, Verilator {b}"
     assert np.array_equal(model["esc"], gateware["esc"])
     assert np.array_equal(model["true"], gateware["true"])
     # The flight did something: armed, airborne, the motors apart.
