@@ -1,7 +1,8 @@
 """The whole sensor link (UART, continuous-mode handshake, parser, sensor interface) with the
-GX1 emulator of :mod:`sim.gx1` on its pins (harness: :mod:`linkrun`): the short runs in pysim,
-and in Verilator on the emitted Verilog, which must agree with pysim in every output at every
-cycle; the 10 s acceptance run in Verilator, its first 0.25 s in both.
+GX1 emulator of :mod:`sim.gx1` on its pins (harness: :mod:`linkrun`): the short runs in pysim
+and in Verilator on the emitted Verilog, which must agree in what they delivered and in
+everything the emulator did; the 10 s acceptance run in Verilator, its first 0.25 s in both,
+which must agree in every output at every cycle.
 
 The emulator logs every segment it put on the wire; what the gateware's parser must have seen
 is derived from that log alone (the bytes of the packets sent between a reply and the next
@@ -111,7 +112,7 @@ def ten_second_link():
 
 
 def test_ten_second_run_begins_as_in_pysim(verilator):
-    """The first 0.25 s of the acceptance run below (83 packets, four of them faulty) in
+    """The first 0.25 s of the acceptance run below (84 packets, three of them faulty) in
     pysim and in Verilator: the same at every cycle."""
     _, run, emulator = run_both(ten_second_link, 0.25, outputs=True)
     assert len(emulator.packets) > 80 and sum(s.fault is not None for s in emulator.log) >= 3
