@@ -157,7 +157,7 @@ def bench_montecarlo(runs=37, duration=300.0):
 def bench_dcm_cycles(updates=40, seed=0):
     """Cycles per update of both DCM architectures in pysim, on random data sets."""
     from hdl.dcm_seq import dcm_engine
-    from .pysim import simulate, transact
+    from sim.pysim import simulate, transact
     from sim import attitude
     rng = np.random.default_rng(seed)
     rate_fixed, dt_fixed = attitude.corrected_format(21, 16, 15), attitude.dt_format(18, 10)

@@ -25,6 +25,7 @@ from fractions import Fraction
 from amaranth.hdl import Cat
 from amaranth.sim import Simulator
 
+from .verilated import VerilatedModel, merge
 from .verilog import convert
 from hdl.top import Gyrostab, status_layout
 from hdl.params import Config, RECEIVER_CHANNELS
@@ -41,7 +42,7 @@ __all__ = ["Stimulus", "PulseReader", "Trace", "receiver_edges", "record", "repl
 FRAME = Fraction(1, 50)
 
 #: The Verilog simulators and the executables each needs.
-SIMULATORS = {"icarus": ("iverilog", "vvp"), "verilator": ("verilator", "make", "g++")}
+SIMULATORS = {"icarus": ("iverilog", "vvp"), "verilator": ("verilator", "g++")}
 
 
 class SimulatorMissing(RuntimeError):
@@ -119,6 +120,14 @@ class Trace:
     differs from the cycle before."""
     cycles: int
     changes: list
+
+    @classmethod
+    def from_model(cls, model, dut, cycles):
+        """Run ``model`` (a :class:`gyrostab.verilated.VerilatedModel` of the system
+        ``dut``) to cycle ``cycles``; its trace."""
+        logs = [model.trace(port) for port in (dut.esc, dut.tx, dut.status)]
+        model.run(cycles)
+        return cls(cycles, merge(*logs))
 
     def esc_pulses(self):
         """Each ESC output's complete pulses, as ``(first cycle high, cycles high)``."""
@@ -250,15 +259,6 @@ def _replay_timed(config, stimulus, workdir):
     return trace, 0.0, time.perf_counter() - start
 
 
-def _parse_verilator(path, cycles):
-    changes = []
-    with open(path) as f:
-        for line in f:
-            cycle, esc, tx, status = line.split()
-            changes.append((int(cycle), int(esc, 16), int(tx, 16), int(status, 16)))
-    return Trace(cycles, changes)
-
-
 def _write_verilog(config, workdir):
     os.makedirs(workdir, exist_ok=True)
     path = os.path.join(workdir, "gyrostab.v")
@@ -345,97 +345,19 @@ def run_icarus(config, stimulus, workdir):
     return Trace(stimulus.cycles, changes), compiled - start, ran - compiled
 
 
-_VERILATOR_HARNESS = """\
-// Cross-simulation harness: replays events.txt, writes trace.txt (see gyrostab/crosssim.py).
-#include <cstdio>
-#include <cstring>
-#include <vector>
-#include "Vgyrostab.h"
-#include "verilated.h"
-
-static const long CYCLES = {cycles};
-static const int WORDS = {words};
-
-static void status_words(Vgyrostab *top, unsigned *out) {{
-{read_status}
-}}
-
-int main(int argc, char **argv) {{
-  VerilatedContext *context = new VerilatedContext;
-  context->commandArgs(argc, argv);
-  Vgyrostab *top = new Vgyrostab{{context}};
-  FILE *events = fopen("events.txt", "r"), *trace = fopen("trace.txt", "w");
-  std::vector<long> at;
-  std::vector<unsigned> rx, pins;
-  long c;
-  unsigned level, p;
-  while (fscanf(events, "%ld %u %u", &c, &level, &p) == 3) {{
-    at.push_back(c); rx.push_back(level); pins.push_back(p);
-  }}
-  fclose(events);
-  top->clk = 0; top->rst = 0; top->rx = 1; top->receiver = 0;
-  top->eval();
-  unsigned last[WORDS], now[WORDS], last_esc = 0, last_tx = 0;
-  size_t next = 0;
-  for (long cycle = 0; cycle < CYCLES; cycle++) {{
-    // Time cycle: this cycle's input events; then its rising edge; then the sample.
-    while (next < at.size() && at[next] == cycle) {{
-      top->rx = rx[next]; top->receiver = pins[next]; next++;
-    }}
-    top->eval();
-    top->clk = 1;
-    top->eval();
-    status_words(top, now);
-    if (cycle == 0 || top->esc != last_esc || top->tx != last_tx ||
-        memcmp(now, last, sizeof now)) {{
-      fprintf(trace, "%ld %x %x ", cycle, (unsigned)top->esc, (unsigned)top->tx);
-      for (int i = WORDS - 1; i >= 0; i--) fprintf(trace, "%08x", now[i]);
-      fprintf(trace, "\\n");
-      memcpy(last, now, sizeof now);
-      last_esc = top->esc; last_tx = top->tx;
-    }}
-    top->clk = 0;
-    top->eval();
-  }}
-  fclose(trace);
-  top->final();
-  delete top;
-  delete context;
-  return 0;
-}}
-"""
-
-
-def _status_reader(width):
-    words = (width + 31) // 32
-    if width > 64:
-        lines = [f"  out[{i}] = top->status[{i}];" for i in range(words)]
-    else:
-        lines = [f"  out[{i}] = (unsigned)((unsigned long long)top->status >> {32 * i});"
-                 for i in range(words)]
-    return words, "\n".join(lines)
-
-
-def run_verilator(config, stimulus, workdir):
-    """The trace of the emitted Verilog in Verilator (a C++ harness). Returns ``(trace,
+def run_verilator(config, stimulus, workdir=None):
+    """The trace of the emitted Verilog in Verilator (:class:`gyrostab.verilated.
+    VerilatedModel`, built in its cache; ``workdir`` is not used). Returns ``(trace,
     seconds to build, seconds to run)``."""
     require("verilator")
-    _, sw = _widths()
-    source = _write_verilog(config, workdir)
-    write_events(stimulus.events, workdir)
-    words, reader = _status_reader(sw)
-    with open(os.path.join(workdir, "harness.cpp"), "w") as f:
-        f.write(_VERILATOR_HARNESS.format(cycles=stimulus.cycles, words=words,
-                                          read_status=reader))
     start = time.perf_counter()
-    _run(["verilator", "--cc", "--exe", "--build", "-j", "2", "-Wno-fatal", "-Wno-lint",
-          "-Wno-style", "--top-module", "gyrostab", "-o", "vgyrostab",
-          os.path.basename(source), "harness.cpp"], workdir)
+    dut = Gyrostab(config)
+    model = VerilatedModel(dut, name="gyrostab")
     built = time.perf_counter()
-    _run([os.path.join("obj_dir", "vgyrostab")], workdir)
-    ran = time.perf_counter()
-    trace = _parse_verilator(os.path.join(workdir, "trace.txt"), stimulus.cycles)
-    return trace, built - start, ran - built
+    model.schedule(dut.rx, [(c, rx) for c, rx, _ in stimulus.events])
+    model.schedule(dut.receiver, [(c, pins) for c, _, pins in stimulus.events])
+    trace = Trace.from_model(model, dut, stimulus.cycles)
+    return trace, built - start, time.perf_counter() - built
 
 
 def _run(command, workdir):

@@ -38,6 +38,7 @@ from sim import fastcore
 from sim.control import ControlModel
 from sim.gyronoise import GyroNoise
 from sim.quadrotor import Quadrotor, esc_command
+from sim.pysim import simulate
 from sim.vehicle import PAPER_CLASS
 
 
@@ -218,7 +219,6 @@ class PysimController:
         self.cycles = 0
 
     def run(self, flight):
-        from amaranth.sim import Simulator
         dut = self.dut
         steps = flight.steps()
         result = {}
@@ -257,10 +257,7 @@ class PysimController:
                 await ctx.tick()
                 self.cycles += 1
 
-        sim = Simulator(dut)
-        sim.add_clock(1e-6)
-        sim.add_testbench(testbench)
-        sim.run()
+        simulate(dut, testbench)
         return result["flight"]
 
 

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 from amaranth.lib import data
 
-from gyrostab.pysim import simulate
+from sim.pysim import simulate
 
 
 def _raw(payload):

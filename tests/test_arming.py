@@ -5,7 +5,7 @@ the closed loop's arming model against it."""
 import random
 
 import pytest
-from gyrostab.pysim import simulate
+from sim.pysim import simulate
 
 from components import rejection
 from hdl.arming import Arming, ArmState

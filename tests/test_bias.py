@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from gyrostab.pysim import simulate
+from sim.pysim import simulate
 
 from components import rejection
 from hdl.bias import BiasSummer

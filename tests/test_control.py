@@ -6,7 +6,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from gyrostab.pysim import simulate, transact
+from sim.pysim import simulate, transact
 
 from components import rejection
 from hdl.control import ControlLaw

@@ -1,64 +1,95 @@
-"""The DCM engine in pysim against the bit-accurate model of :mod:`sim.attitude`, update for
-update, on the Fig. 7-like motion with a bias, quantised like the GX1."""
+"""The DCM engine against the bit-accurate model of :mod:`sim.attitude`, update for update, on
+the Fig. 7-like motion with a bias, quantised like the GX1: the long runs in Verilator on the
+emitted Verilog, their first updates in pysim too, which must agree in every matrix word, angle
+and cycle count."""
 
-import numpy as np
 import pytest
-from amaranth.sim import Simulator
 
 from components import rejection, elaborated
+from sim.pysim import simulate, transact
+from gyrostab.verilated import VerilatedModel
 from hdl.dcm_seq import PaperDCMEngine, MinimalDCMEngine, ENGINES, dcm_engine, AttitudeCore
 from hdl.params import ARCHITECTURES
 from hdl.formats import FloatFormat, FixedFormat
 from kit import sensor_samples, model_run, RATE_WIDTH, RATE_FRAC, DT_WIDTH, TIME_SCALE
 from sim import attitude
 
-
 def run_engine(dut, corrected, dt):
     """Feed the updates; return per update the matrix, the angles and the cycles it took."""
     out = []
 
     async def testbench(ctx):
-        ctx.set(dut.o.ready, 1)
         for rates, d in zip(corrected, dt):
-            ctx.set(dut.i.valid, 1)
-            ctx.set(dut.i.payload.rates, [int(r) for r in rates])
-            ctx.set(dut.i.payload.dt, int(d))
-            await ctx.tick().until(dut.i.ready)
-            ctx.set(dut.i.valid, 0)
-            cycles = 1
-            while not ctx.get(dut.o.valid):
-                await ctx.tick()
-                cycles += 1
-            angles = [ctx.get(dut.o.payload.roll), ctx.get(dut.o.payload.pitch),
-                      ctx.get(dut.o.payload.yaw)]
-            await ctx.tick()
+            o, cycles = await transact(ctx, dut.i, dut.o,
+                                       {"rates": [int(r) for r in rates], "dt": int(d)})
             matrix = dut.matrix if isinstance(dut, PaperDCMEngine) else dut.register_file
-            out.append(([ctx.get(matrix[k]) for k in range(9)], angles, cycles,
-                        ctx.get(dut.overflow)))
+            out.append(([ctx.get(matrix[k]) for k in range(9)], [o.roll, o.pitch, o.yaw],
+                        cycles, ctx.get(dut.overflow)))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    sim.add_testbench(testbench)
-    sim.run()
+    simulate(dut, testbench)
     return out
 
+def run_engine_verilated(dut, corrected, dt):
+    """:func:`run_engine` on the emitted Verilog in Verilator, the same handshakes on the same
+    cycles (the minimal architecture's matrix read from its register file)."""
+    paper = isinstance(dut, PaperDCMEngine)
+    model = VerilatedModel(dut, probes=() if paper else ("rf",))
+    angles, matrix = dut.o.payload.shape(), dut.matrix.shape() if paper else None
+    sample = dut.i.payload.shape()
+    model.set(dut.o.ready, 1)
+    out = []
+    for rates, d in zip(corrected, dt):
+        model.set(dut.i.valid, 1)
+        model.set(dut.i.payload, sample.const({"rates": [int(r) for r in rates],
+                                               "dt": int(d)}).as_bits())
+        model.run(1 << 62, sampled=[(dut.i.ready, 1)])     # tick().until(i.ready)
+        model.set(dut.i.valid, 0)
+        taken = model.cycle
+        if not model.get(dut.o.valid):
+            model.run(1 << 62, equal=[(dut.o.valid, 1)])
+        cycles = 1 + model.cycle - taken
+        o = angles.from_bits(model.get(dut.o.payload))
+        model.run(model.cycle + 1)
+        words = (list(matrix.from_bits(model.get(dut.matrix))) if paper
+                 else [model.get(("rf", k)) for k in range(9)])
+        out.append((words, [o.roll, o.pitch, o.yaw], cycles, model.get(dut.overflow)))
+    return out
 
-@pytest.mark.parametrize("architecture, fmt, n, renormalize", [
+RUNS = [
     ("paper", FloatFormat(6, 18), 1000, 0),
     ("paper", FloatFormat(6, 12, "truncate"), 1000, 0),
     ("paper", FloatFormat(6, 18), 1000, 7),
     ("minimal", FloatFormat(6, 18), 1000, 0),
     ("minimal", FloatFormat(5, 10, "truncate"), 150, 0),
     ("minimal", FloatFormat(6, 18), 200, 7),
-], ids=lambda v: str(v))
-def test_engine_matches_the_model(architecture, fmt, n, renormalize):
+]
+
+def engine_case(architecture, fmt, n, renormalize):
+    """The model's run and the engine for one case: ``(dut, corrected, dt, c, angles)``."""
     b, angle = 9, FixedFormat(2, 14)
     rates, dt = sensor_samples(22.0, n, b)
     corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle, renormalize)
     dut = dcm_engine(fmt, architecture, angle=angle, renormalize=renormalize,
                      rate_fixed=attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b),
                      dt_fixed=attitude.dt_format(DT_WIDTH, TIME_SCALE))
-    out = run_engine(dut, corrected, dt)
+    return dut, corrected, dt, c, angles
+
+@pytest.mark.parametrize("architecture, fmt, n, renormalize", RUNS, ids=lambda v: str(v))
+def test_engine_begins_as_in_pysim(architecture, fmt, n, renormalize, verilator):
+    """The first updates of each run below (past its first renormalisation, where it has
+    them) in pysim and in Verilator: the same matrix, angles, cycles and overflow flag after
+    each."""
+    prefix = 15 if architecture == "paper" else 8
+    runs = []
+    for run in (run_engine, run_engine_verilated):
+        dut, corrected, dt, _, _ = engine_case(architecture, fmt, n, renormalize)
+        runs.append(run(dut, corrected[:prefix], dt[:prefix]))
+    assert runs[0] == runs[1]
+
+@pytest.mark.parametrize("architecture, fmt, n, renormalize", RUNS, ids=lambda v: str(v))
+def test_engine_matches_the_model(architecture, fmt, n, renormalize, verilator):
+    dut, corrected, dt, c, angles = engine_case(architecture, fmt, n, renormalize)
+    out = run_engine_verilated(dut, corrected, dt)
     assert len(out) == n
     for k, (matrix, got_angles, _, overflow) in enumerate(out):
         assert matrix == [int(w) for w in c[k]], f"matrix differs after update {k}"
@@ -83,7 +114,6 @@ def test_engine_matches_the_model(architecture, fmt, n, renormalize):
           + (f"; a renormalisation adds up to {max(extra)} (latency "
              f"{dut.renormalization_latency})" if extra else ""))
 
-
 def test_engine_parameters():
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
     assert rejection(lambda: dcm_engine(architecture="fast", rate_fixed=rf, dt_fixed=df)) == (
@@ -97,7 +127,6 @@ def test_engine_parameters():
                     "float(e4, m12, nearest_even): dt must fit below the rates' sign bit and "
                     "every dt be a normal number")
 
-
 def test_engines_share_a_signature():
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
     paper, minimal = (elaborated(dcm_engine(FloatFormat(), a, rate_fixed=rf, dt_fixed=df))
@@ -110,7 +139,6 @@ def test_engines_share_a_signature():
         == dict(paper.signature.members)
     assert hasattr(minimal, "register_file") and not hasattr(paper, "register_file")
     assert str(paper.latency) == "97" and str(minimal.latency).startswith("<= ")
-
 
 @pytest.mark.parametrize("architecture, n, spacing", [("paper", 300, 100), ("minimal", 60, 1700)])
 def test_core_from_the_sensor_interface(architecture, n, spacing):
@@ -139,10 +167,7 @@ def test_core_from_the_sensor_interface(architecture, n, spacing):
                     got.append([roll, pitch, yaw])
         assert ctx.get(dut.dropped) == 0 and ctx.get(dut.overflow) == 0
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    sim.add_testbench(testbench)
-    sim.run()
+    simulate(dut, testbench)
     assert got == want.tolist()
     assert status[:1 << b] == [(0, (1 << b) - k) for k in range(1 << b)]
     assert status[(1 << b) + 1:] == [(1, 0)] * (n - 1)

@@ -3,7 +3,7 @@ page, the overflow pattern, and the scan."""
 
 import math
 
-from gyrostab.pysim import simulate
+from sim.pysim import simulate
 
 from components import rejection
 from hdl.display import MINUS, SEGMENTS, Page, StatusDisplay, display_digits

@@ -1,7 +1,8 @@
 """The closed loop: the backends agree bit for bit on a common flight (the project's main
-test), and the flights behave: hover is stable, a 5 degree roll step settles within the
-bounds the design sets, the five-minute hover stays within the stick scale, and failsafe
-drives the motors to the failsafe width."""
+test; the gateware in Verilator, its first updates in pysim too), and the flights behave:
+hover is stable, a 5 degree roll step settles within the bounds the design sets, the
+five-minute hover stays within the stick scale, and failsafe drives the motors to the
+failsafe width."""
 
 from fractions import Fraction
 
@@ -9,9 +10,10 @@ import numpy as np
 import pytest
 
 from components import rejection
+from gyrostab.cosim import VerilatedController
 from hdl.params import Config
 from kit import GX1_COUNT, RATE_GAIN
-from sim.flight import Flight, GX1Sensor, Pilot, fly
+from sim.flight import Flight, GX1Sensor, ModelController, Pilot, PysimController, fly
 from sim.flightlog import summarise
 from sim.scenario import load
 
@@ -29,18 +31,67 @@ def _common(architecture, duration, init_period):
                               throttle_ramp=0.3))
 
 
-@pytest.mark.parametrize("architecture, duration, init_period", [
+COMMON = [
     ("paper", 4.5, Fraction(1)),        # 1.54 s of initialisation, 2.9 s of flight
     ("minimal", 1.6, Fraction(1, 2)),   # 0.77 s and 0.8 s: its updates take 10x the cycles
-])
-def test_model_and_pysim_backends_agree(architecture, duration, init_period):
+]
+
+
+class Replay:
+    """Requests to a controller, replayed as a flight: :meth:`steps` yields them and returns
+    the controller's replies."""
+    def __init__(self, requests):
+        self.requests = requests
+
+    def steps(self):
+        replies = []
+        for request in self.requests:
+            replies.append((yield request))
+        return replies
+
+
+def model_transactions(flight):
+    """The model's flight as ``(log, requests, replies)``."""
+    controller = ModelController(flight.config)
+    steps, requests, replies, reply = flight.steps(), [], [], None
+    try:
+        while True:
+            requests.append(steps.send(reply))
+            reply = controller.update(*requests[-1])
+            replies.append(reply)
+    except StopIteration as stop:
+        return stop.value, requests, replies
+
+
+@pytest.mark.parametrize("architecture, duration, init_period", COMMON)
+def test_pysim_backend_begins_as_verilator(architecture, duration, init_period, verilator):
+    """The common flight's first data sets (the initialisation and 60 updates) through the
+    StabilisationCore in pysim and in Verilator: the same replies after the same cycles,
+    the model's motor commands."""
+    flight = _common(architecture, duration, init_period)
+    _, requests, replies = model_transactions(flight)
+    prefix = Replay(requests[:(1 << flight.config.bias_bits) + 60])
+    runs = []
+    for backend in (PysimController, VerilatedController):
+        controller = backend(flight.config)
+        runs.append((controller.run(prefix), controller.cycles))
+    assert runs[0] == runs[1]
+    got = [r for r in runs[0][0] if r is not None]
+    assert len(got) == 60
+    assert [r[0] for r in got] == [list(r[0]) for r in replies[:len(prefix.requests)] if r]
+
+
+@pytest.mark.parametrize("architecture, duration, init_period", COMMON)
+def test_model_and_verilator_backends_agree(architecture, duration, init_period, verilator):
+    """The project's main test, in Verilator: the model and the gateware fly the same
+    flight, bit for bit."""
     flight = _common(architecture, duration, init_period)
     model, _ = fly(flight, "model")
-    gateware, _ = fly(flight, "pysim")
+    gateware = VerilatedController(flight.config).run(flight)
     commands = [m for m in model["motors"] if m is not None]
     assert len(commands) > 200
     for k, (a, b) in enumerate(zip(model["motors"], gateware["motors"])):
-        assert a == b, f"update {k}: model {a}, pysim {b}"
+        assert a == b, f"update {k}: model {a}, Verilator {b}"
     assert np.array_equal(model["esc"], gateware["esc"])
     assert np.array_equal(model["true"], gateware["true"])
     # The flight did something: armed, airborne, the motors apart.
@@ -138,18 +189,36 @@ def test_scenario_errors(tmp_path):
         ValueError, "backend must be one of model, pysim, not 'fpga'")
 
 
-def test_top_level_backend_gives_the_models_pulse_widths():
-    """Backend 3: the whole top level at 800 kHz (UART, receiver, arming, PWM pins), the
-    vehicle flown off its ESC pins. Every update's commands equal the model's on the data
-    sets and sticks the gateware took, and every pulse is 1 ms plus the model's command."""
-    from gyrostab.toplevel import check_top_level, fly_top_level
+def top_level_flight(duration=0.4):
     config = Config(init_period=Fraction(1, 20))            # 2**5 samples, 96 ms
     ready = float((1 << config.bias_bits) / Fraction(config.sample_rate))
-    flight = Flight(duration=0.4, config=config, seed=3,
-                    pilot=Pilot(arm_at=ready + 0.03, config=config, throttle_ramp=0.1,
-                                throttle_delay=0.02,
-                                sticks=lambda t: (5.0 if t > 0.3 else 0.0, 0.0, 0.0)))
-    run = fly_top_level(flight)
+    return Flight(duration=duration, config=config, seed=3,
+                  pilot=Pilot(arm_at=ready + 0.03, config=config, throttle_ramp=0.1,
+                              throttle_delay=0.02,
+                              sticks=lambda t: (5.0 if t > 0.3 else 0.0, 0.0, 0.0)))
+
+
+def test_top_level_flight_begins_as_in_pysim(verilator):
+    """The first 0.15 s of the flight below (the initialisation, the disarmed pulses, the
+    first updates) in pysim and in Verilator: the same pulses, data sets, snapshots,
+    commands and vehicle, on the same cycles."""
+    from gyrostab.cosim import fly_top_level_verilated
+    from gyrostab.toplevel import fly_top_level
+    runs = [fly(top_level_flight(0.15)) for fly in (fly_top_level, fly_top_level_verilated)]
+    for run in runs:
+        del run["seconds"]
+    assert runs[0] == runs[1]
+    assert len(runs[0]["pulses"]) >= 28 and len(runs[0]["commands"]) > 10
+
+
+def test_top_level_backend_gives_the_models_pulse_widths(verilator):
+    """Backend 3, in Verilator: the whole top level at 800 kHz (UART, receiver, arming, PWM
+    pins), the vehicle flown off its ESC pins. Every update's commands equal the model's on
+    the data sets and sticks the gateware took, and every pulse is 1 ms plus the model's
+    command."""
+    from gyrostab.cosim import fly_top_level_verilated
+    from gyrostab.toplevel import check_top_level
+    run = fly_top_level_verilated(top_level_flight())
     updates, pulses = check_top_level(run)
     assert updates > 80 and pulses > 30
     # Rolled right by the stick: the left motor pushes harder than the right.

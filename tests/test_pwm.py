@@ -6,7 +6,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from gyrostab.pysim import simulate
+from sim.pysim import simulate
 
 from components import rejection
 from gyrostab.crosssim import PulseReader

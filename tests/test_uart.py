@@ -4,7 +4,7 @@ import random
 
 import pytest
 from amaranth.hdl import Module
-from gyrostab.pysim import simulate
+from sim.pysim import simulate
 
 from components import rejection
 from hdl.uart import UARTReceiver, UARTTransmitter

@@ -1,5 +1,5 @@
-"""pysim helpers shared by the tools and the tests: one simulation set-up (a clock, the
-testbenches and processes, and a VCD when asked for) and one stream transaction.
+"""pysim helpers shared by the models, the tools and the tests: one simulation set-up (a
+clock, the testbenches and processes, and a VCD when asked for) and one stream transaction.
 
 A VCD is written for every named run into the folder that ``GYROSTAB_VCD`` names, when it is
 set, so that a failing simulation can be opened in a waveform viewer.
