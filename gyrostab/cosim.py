@@ -97,8 +97,8 @@ def fly_top_level_verilated(flight, clk_freq=800_000):
     rig = TopLevelRig(flight, clk_freq)
     dut = rig.dut
     stab, link = dut.stabilisation, dut.link
-    strobes = [link.new, stab.core.o.valid, stab.core.o.ready, stab.o.valid]
-    probes = strobes + [link.rates, link.dt, stab.sticks, stab.clear, stab.o.payload]
+    strobes = [link.o.valid, stab.core.o.valid, stab.core.o.ready, stab.o.valid]
+    probes = strobes + [link.o.payload, stab.sticks, stab.clear, stab.o.payload]
     model = VerilatedModel(dut, name="gyrostab", probes=probes)
     model.schedule(dut.receiver, rig.receiver_edges)
     esc, status = model.trace(dut.esc), model.trace(dut.status)
@@ -152,7 +152,7 @@ class VerilatedController:
     def run(self, flight):
         dut = self.dut
         model = VerilatedModel(dut, name="stabilisation")
-        rates, sticks = dut.rates.shape(), dut.sticks.shape()
+        sample, sticks = dut.i.payload.shape(), dut.sticks.shape()
         output, euler = dut.o.payload.shape(), dut.attitude.shape()
         model.set(dut.o.ready, 1)
         steps, reply = flight.steps(), None
@@ -164,13 +164,12 @@ class VerilatedController:
                 return stop.value
             words, dt, widths, clear = request
             init_done = model.get(dut.init_done)
-            model.set(dut.rates, rates.const(list(words)).as_bits())
-            model.set(dut.dt, dt)
+            model.set(dut.i.payload, sample.const({"rates": list(words), "dt": dt}).as_bits())
             model.set(dut.sticks, sticks.const(list(widths)).as_bits())
             model.set(dut.clear, clear)
-            model.set(dut.new, 1)
+            model.set(dut.i.valid, 1)
             model.run(model.cycle + 1)
-            model.set(dut.new, 0)
+            model.set(dut.i.valid, 0)
             if not init_done:
                 model.run(model.cycle + 2)      # the bias summer takes it
                 reply = None

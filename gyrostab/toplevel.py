@@ -82,12 +82,12 @@ class TopLevelRig:
 
     def flags(self):
         """The values a cycle's observation looks at first, as bits 0-7 of its ``flags``:
-        the ESC pins (bits 0-3), the link's ``new``, the attitude core's output handshake
+        the ESC pins (bits 0-3), the link's ``o.valid``, the attitude core's output handshake
         (``valid`` and ``ready``, bit 5), the StabilisationCore's output ``valid``, the
         status's ``armed``."""
         dut = self.dut
         stab, link = dut.stabilisation, dut.link
-        return Cat(dut.esc, link.new, stab.core.o.valid & stab.core.o.ready, stab.o.valid,
+        return Cat(dut.esc, link.o.valid, stab.core.o.valid & stab.core.o.ready, stab.o.valid,
                    dut.status.armed)
 
     def observe(self, cycle, flags, before, read):
@@ -97,8 +97,8 @@ class TopLevelRig:
         dut, out = self.dut, self.out
         stab, link = dut.stabilisation, dut.link
         if flags >> 4 & 1:
-            rates = link.rates.shape().from_bits(read(link.rates))
-            out["datasets"].append((tuple(rates[a] for a in range(3)), read(link.dt)))
+            sample = link.o.payload.shape().from_bits(read(link.o.payload))
+            out["datasets"].append((tuple(sample.rates[a] for a in range(3)), sample.dt))
         if flags >> 5 & 1:
             sticks = stab.sticks.shape().from_bits(read(stab.sticks))
             out["snapshots"].append((tuple(sticks[a] for a in range(4)),

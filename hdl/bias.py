@@ -20,7 +20,8 @@ __all__ = ["sample_layout", "BiasSummer"]
 
 
 def sample_layout(rate_width, dt_width):
-    """One sensor data set: three signed rates and the unsigned time increment."""
+    """One sensor data set: three signed rates and the unsigned time increment (the paper's
+    generic sensor interface, :class:`hdl.uart_gx1.GX1SensorInterface`)."""
     return data.StructLayout({"rates": data.ArrayLayout(signed(rate_width), 3),
                               "dt": dt_width})
 
@@ -41,8 +42,9 @@ class BiasSummer(wiring.Component):
 
     Members
     -------
-    rates, dt, new : ``In``
-        The generic sensor interface: rates and dt, valid in the cycle ``new`` is high.
+    i : ``In(stream.Signature(sample_layout(rate_width, dt_width), always_ready=True))``
+        The generic sensor interface's data sets; the sensor cannot wait, so a set that
+        arrives while ``o`` still holds the last is dropped and counted.
     o : ``Out(stream.Signature(sample_layout(rate_width + b + 1, dt_width)))``
         Corrected rates (``b`` more fraction bits than ``rates``) and dt, once initialised.
     init_done : ``Out(1)``
@@ -59,9 +61,7 @@ class BiasSummer(wiring.Component):
         check_int("counter_bits", counter_bits, 1, 32)
         self._b = b
         super().__init__({
-            "rates": In(data.ArrayLayout(signed(rate_width), 3)),
-            "dt": In(dt_width),
-            "new": In(1),
+            "i": In(stream.Signature(sample_layout(rate_width, dt_width), always_ready=True)),
             "o": Out(stream.Signature(sample_layout(rate_width + b + 1, dt_width))),
             "init_done": Out(1),
             "remaining": Out(range((1 << b) + 1), init=1 << b),
@@ -75,13 +75,14 @@ class BiasSummer(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         b = self._b
-        total = [Signal(signed(len(self.rates[0]) + b), name=f"sum{k}") for k in range(3)]
+        rates, dt = self.i.payload.rates, self.i.payload.dt
+        total = [Signal(signed(len(rates[0]) + b), name=f"sum{k}") for k in range(3)]
 
         with m.If(self.o.ready):
             m.d.sync += self.o.valid.eq(0)
-        with m.If(self.new):
+        with m.If(self.i.valid):
             with m.If(~self.init_done):
-                m.d.sync += [s.eq(s + self.rates[k]) for k, s in enumerate(total)]
+                m.d.sync += [s.eq(s + rates[k]) for k, s in enumerate(total)]
                 m.d.sync += self.remaining.eq(self.remaining - 1)
                 with m.If(self.remaining == 1):
                     m.d.sync += self.init_done.eq(1)
@@ -90,8 +91,8 @@ class BiasSummer(wiring.Component):
             with m.Else():
                 m.d.sync += [
                     self.o.valid.eq(1),
-                    self.o.payload.dt.eq(self.dt),
-                    *[self.o.payload.rates[k].eq((self.rates[k] << b) - s)
+                    self.o.payload.dt.eq(dt),
+                    *[self.o.payload.rates[k].eq((rates[k] << b) - s)
                       for k, s in enumerate(total)],
                 ]
         return m

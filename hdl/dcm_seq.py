@@ -753,14 +753,14 @@ class AttitudeCore(wiring.Component):
     fmt, architecture, angle, renormalize :
         As for :func:`dcm_engine`.
     b : int
-        Bias bits (:func:`sim.attitude.bias_bits` of the initialisation period).
+        Bias bits (:func:`hdl.params.bias_bits` of the initialisation period).
     rate_width, rate_frac_bits, dt_width, time_scale_bits : int
         The sensor interface's rates (signed) and dt (unsigned), and their fraction bits.
 
     Members
     -------
-    rates, dt, new : ``In``
-        The generic sensor interface.
+    i : ``In(stream.Signature(sample_layout(rate_width, dt_width), always_ready=True))``
+        The generic sensor interface's data sets (:class:`hdl.bias.BiasSummer`'s).
     o : ``Out(stream.Signature(euler_layout(angle)))``
         Angles after every update (from the first sample after the initialisation).
     corrected : ``Out(ArrayLayout(signed(...), 3))``
@@ -779,9 +779,7 @@ class AttitudeCore(wiring.Component):
                                   rate_fixed=corrected_format(rate_width, rate_frac_bits, b),
                                   dt_fixed=dt_format(dt_width, time_scale_bits))
         super().__init__({
-            "rates": In(data.ArrayLayout(signed(rate_width), 3)),
-            "dt": In(dt_width),
-            "new": In(1),
+            "i": In(stream.Signature(sample_layout(rate_width, dt_width), always_ready=True)),
             "o": Out(stream.Signature(euler_layout(angle))),
             "corrected": Out(self._bias.o.payload.rates.shape()),
             "init_done": Out(1),
@@ -798,8 +796,8 @@ class AttitudeCore(wiring.Component):
         m = Module()
         m.submodules.bias = bias = self._bias
         m.submodules.engine = engine = self._engine
-        m.d.comb += [bias.rates.eq(self.rates), bias.dt.eq(self.dt), bias.new.eq(self.new),
-                     self.init_done.eq(bias.init_done), self.remaining.eq(bias.remaining),
+        wiring.connect(m, wiring.flipped(self.i), bias.i)
+        m.d.comb += [self.init_done.eq(bias.init_done), self.remaining.eq(bias.remaining),
                      self.dropped.eq(bias.dropped), self.overflow.eq(engine.overflow)]
         wiring.connect(m, bias.o, engine.i)
         wiring.connect(m, engine.o, wiring.flipped(self.o))

@@ -24,6 +24,7 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from .arming import Arming, ArmState, failsafe_cause_layout
+from .bias import sample_layout
 from .control import (ControlLaw, RATE_BITS, STICK_BITS, control_input_layout,
                       control_output_layout)
 from .dcm_seq import AttitudeCore
@@ -56,7 +57,8 @@ class StabilisationCore(wiring.Component):
 
     Members
     -------
-    rates, dt, new : the sensor interface's (:class:`hdl.uart_gx1.GX1Link`)
+    i : ``In(stream.Signature(sample_layout(rate_width, dt_width), always_ready=True))``, the
+        sensor interface's data sets (:class:`hdl.uart_gx1.GX1Link`'s ``o``)
     sticks : ``In(ArrayLayout(unsigned(STICK_BITS), 4))``, the receiver's widths in cycles
         (roll, pitch, throttle, yaw)
     clear : ``In(1)``, zero the control law's lead states at the next update (not armed)
@@ -74,9 +76,7 @@ class StabilisationCore(wiring.Component):
         span = c.esc_span
         self._control = ControlLaw(c.gains, c.sticks, span)
         super().__init__({
-            "rates": In(data.ArrayLayout(signed(rate_width), 3)),
-            "dt": In(dt_width),
-            "new": In(1),
+            "i": In(stream.Signature(sample_layout(rate_width, dt_width), always_ready=True)),
             "sticks": In(data.ArrayLayout(unsigned(STICK_BITS), 4)),
             "clear": In(1),
             "o": Out(stream.Signature(control_output_layout(span))),
@@ -95,8 +95,8 @@ class StabilisationCore(wiring.Component):
         m = Module()
         m.submodules.core = core = self._core
         m.submodules.control = control = self._control
+        wiring.connect(m, wiring.flipped(self.i), core.i)
         m.d.comb += [
-            core.rates.eq(self.rates), core.dt.eq(self.dt), core.new.eq(self.new),
             self.init_done.eq(core.init_done), self.remaining.eq(core.remaining),
             self.overflow.eq(core.overflow),
         ]
@@ -151,7 +151,6 @@ class Gyrostab(wiring.Component):
                                span=c.esc_span_width, disarmed_width=c.esc_min,
                                failsafe_width=c.esc_min)
         self._stabilisation = StabilisationCore(c)
-        assert self._stabilisation.rates.shape() == self._link.rates.shape()
         self._receiver = ReceiverCapture(c.clk_freq, len(RECEIVER_CHANNELS),
                                          min_pulse=c.receiver_min, max_pulse=c.receiver_max,
                                          timeout=c.receiver_timeout)
@@ -203,16 +202,16 @@ class Gyrostab(wiring.Component):
         m.submodules.arming = arming = self._arming
         m.submodules.pwm = pwm = self._pwm
 
+        wiring.connect(m, link.o, stab.i)
         m.d.comb += [
             link.rx.eq(self.rx), self.tx.eq(link.tx),
-            stab.rates.eq(link.rates), stab.dt.eq(link.dt), stab.new.eq(link.new),
             receiver.pulses.eq(self.receiver),
             self.esc.eq(pwm.pwm),
         ]
         widths = {name: receiver.width[k] for k, name in enumerate(RECEIVER_CHANNELS)}
         m.d.comb += [
             arming.init_done.eq(stab.init_done),
-            arming.sensor_new.eq(link.new),
+            arming.sensor_new.eq(link.o.valid),
             arming.rx_healthy.eq(receiver.healthy),
             arming.throttle.eq(widths["throttle"]),
             arming.switch.eq(widths["arm"]),

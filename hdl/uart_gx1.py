@@ -35,6 +35,7 @@ from .params import (PACKET_LEN, WORDS, INSTANTANEOUS_VECTORS, DEFAULT_TICK_PERI
                      COMMAND_LEN, check_header, tick_scale, rate_scale, sensor_widths,
                      baud_divisor)
 from .pipeline import saturating_increment
+from .bias import sample_layout
 from .uart import rx_layout, UARTReceiver, UARTTransmitter
 
 
@@ -240,14 +241,12 @@ class GX1SensorInterface(wiring.Component):
 
     Members
     -------
-    i : ``In(stream.Signature(word_layout()))``
-        The parser's words; always ready.
-    rates : ``Out(ArrayLayout(signed(rate_width), 3))``
-        Angular rates X, Y, Z, ``rate_frac_bits`` fraction bits.
-    dt : ``Out(dt_width)``
-        Time since the last data set, ``time_scale_bits`` fraction bits.
-    new : ``Out(1)``
-        High for one cycle when ``rates`` and ``dt`` have been updated from a new packet.
+    i : ``In(stream.Signature(word_layout(), always_ready=True))``
+        The parser's words.
+    o : ``Out(stream.Signature(sample_layout(rate_width, dt_width), always_ready=True))``
+        A data set per packet, valid for one cycle: angular rates X, Y, Z
+        (``rate_frac_bits`` fraction bits) and the time since the last set (``time_scale_bits``
+        fraction bits). The sensor cannot wait: the consumer takes every set.
     """
     def __init__(self, *, rate_frac_bits=16, gain_scale=DEFAULT_GYRO_GAIN_SCALE,
                  tick_period=DEFAULT_TICK_PERIOD, time_scale_bits=10):
@@ -260,10 +259,8 @@ class GX1SensorInterface(wiring.Component):
         rate_width, dt_width = sensor_widths(rate_frac_bits, gain_scale, tick_period,
                                              time_scale_bits)
         super().__init__({
-            "i": In(stream.Signature(word_layout())),
-            "rates": Out(data.ArrayLayout(signed(rate_width), 3)),
-            "dt": Out(dt_width),
-            "new": Out(1),
+            "i": In(stream.Signature(word_layout(), always_ready=True)),
+            "o": Out(stream.Signature(sample_layout(rate_width, dt_width), always_ready=True)),
         })
 
     @property
@@ -289,8 +286,8 @@ class GX1SensorInterface(wiring.Component):
         last_ticks = Signal(16)
         have_last = Signal()
         delta = Signal(16)
-        m.d.comb += [self.i.ready.eq(1), delta.eq(word - last_ticks)]
-        m.d.sync += self.new.eq(0)
+        m.d.comb += delta.eq(word - last_ticks)
+        m.d.sync += self.o.valid.eq(0)
         with m.If(self.i.valid):
             for axis in range(3):
                 with m.If(index == _RATE_X + axis):
@@ -300,11 +297,12 @@ class GX1SensorInterface(wiring.Component):
                 m.d.sync += [
                     last_ticks.eq(word),
                     have_last.eq(1),
-                    self.dt.eq(Mux(have_last, _times(delta, self._tick_scale), 0)),
-                    self.new.eq(1),
+                    self.o.payload.dt.eq(Mux(have_last, _times(delta, self._tick_scale), 0)),
+                    self.o.valid.eq(1),
                 ]
                 for axis in range(3):
-                    m.d.sync += self.rates[axis].eq(_times(raw[axis], self._rate_gain))
+                    m.d.sync += self.o.payload.rates[axis].eq(_times(raw[axis],
+                                                                     self._rate_gain))
         return m
 
 
@@ -477,12 +475,12 @@ class GX1Link(wiring.Component):
         From the sensor (its TXD).
     tx : ``Out(1)``
         To the sensor (its RXD).
-    raw, raw_valid : ``Out(word_layout())``, ``Out(1)``
+    raw : ``Out(stream.Signature(word_layout(), always_ready=True))``
         The ten words of every good packet (accelerometer and magnetometer included), one
-        per cycle in which ``raw_valid`` is high (ten such cycles in every 30 or so). There is
-        no back-pressure: a consumer takes each word as it passes.
-    rates, dt, new :
-        The generic sensor interface (:class:`GX1SensorInterface`).
+        per valid cycle (ten such cycles in every 30 or so). There is no back-pressure: a
+        consumer takes each word as it passes.
+    o : ``Out(stream.Signature(sample_layout(rate_width, dt_width), always_ready=True))``
+        The generic sensor interface's data sets (:class:`GX1SensorInterface`).
     streaming, sensor_fault : ``Out(1)``
         See :class:`GX1Protocol`.
     good, checksum_errors, framing_errors, skipped : ``Out(counter_bits)``
@@ -516,11 +514,8 @@ class GX1Link(wiring.Component):
         super().__init__({
             "rx": In(1, init=1),
             "tx": Out(1, init=1),
-            "raw": Out(word_layout()),
-            "raw_valid": Out(1),
-            "rates": Out(self._sensor.rates.shape()),
-            "dt": Out(self._sensor.dt.shape()),
-            "new": Out(1),
+            "raw": Out(stream.Signature(word_layout(), always_ready=True)),
+            "o": Out(self._sensor.o.signature),
             "streaming": Out(1),
             "sensor_fault": Out(1),
             **{name: Out(counter_bits) for name in counters},
@@ -552,17 +547,14 @@ class GX1Link(wiring.Component):
         wiring.connect(m, protocol.tx, uart_tx.i)
         wiring.connect(m, protocol.o, parser.i)
 
-        # The parser's words go to the sensor interface and out as they are; both always take.
+        # The parser's words fan out to the sensor interface and the raw words, which both
+        # take every word: the parser never waits.
+        m.d.comb += parser.o.ready.eq(1)
+        for tap in (sensor.i, self.raw):
+            m.d.comb += [tap.valid.eq(parser.o.valid), tap.payload.eq(parser.o.payload)]
+        m.d.comb += protocol.packet.eq(parser.o.valid & (parser.o.payload.index == WORDS - 1))
+        wiring.connect(m, sensor.o, wiring.flipped(self.o))
         m.d.comb += [
-            parser.o.ready.eq(1),
-            sensor.i.valid.eq(parser.o.valid),
-            sensor.i.payload.eq(parser.o.payload),
-            self.raw_valid.eq(parser.o.valid),
-            self.raw.eq(parser.o.payload),
-            protocol.packet.eq(parser.o.valid & (parser.o.payload.index == WORDS - 1)),
-        ]
-        m.d.comb += [
-            self.rates.eq(sensor.rates), self.dt.eq(sensor.dt), self.new.eq(sensor.new),
             self.streaming.eq(protocol.streaming), self.sensor_fault.eq(protocol.sensor_fault),
             self.timeouts.eq(protocol.timeouts),
         ]

@@ -234,14 +234,13 @@ class PysimController:
                     return
                 rates, dt, sticks, clear = request
                 init_done = ctx.get(dut.init_done)
-                ctx.set(dut.rates, list(rates))
-                ctx.set(dut.dt, dt)
+                ctx.set(dut.i.payload, {"rates": list(rates), "dt": dt})
                 ctx.set(dut.sticks, list(sticks))
                 ctx.set(dut.clear, clear)
-                ctx.set(dut.new, 1)
+                ctx.set(dut.i.valid, 1)
                 await ctx.tick()
                 self.cycles += 1
-                ctx.set(dut.new, 0)
+                ctx.set(dut.i.valid, 0)
                 if not init_done:
                     await ctx.tick().repeat(2)          # the bias summer takes it
                     self.cycles += 2

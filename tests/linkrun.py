@@ -51,13 +51,14 @@ def run_link(dut, emulator, seconds, *, outputs=False):
 
     async def words(ctx):
         while True:
-            await ctx.posedge(dut.raw_valid)
-            run.words.append((ctx.get(dut.raw.index), ctx.get(dut.raw.word)))
+            await ctx.posedge(dut.raw.valid)
+            run.words.append((ctx.get(dut.raw.payload.index), ctx.get(dut.raw.payload.word)))
 
     async def sets(ctx):
         while True:
-            await ctx.posedge(dut.new)
-            run.sets.append(([ctx.get(dut.rates[a]) for a in range(3)], ctx.get(dut.dt)))
+            await ctx.posedge(dut.o.valid)
+            sample = ctx.get(dut.o.payload)
+            run.sets.append(([sample.rates[a] for a in range(3)], sample.dt))
 
     async def status(ctx):
         while True:
@@ -84,29 +85,26 @@ def run_link(dut, emulator, seconds, *, outputs=False):
 
 def run_link_verilated(dut, emulator, seconds, *, outputs=False):
     """:func:`run_link` on the emitted Verilog in Verilator: the same emulator on the pins,
-    the same observations at the same moments (a word at each rising edge of ``raw_valid``, a
-    set at each of ``new``, ``sensor_fault``'s changes with the segments begun by then)."""
+    the same observations at the same moments (a word at each rising edge of ``raw.valid``, a
+    set at each of ``o.valid``, ``sensor_fault``'s changes with the segments begun by then)."""
     run = Run()
     emulator.stop_at(seconds)
     model = VerilatedModel(dut)
     pins = GX1Pins(model, emulator, rx=dut.rx, tx=dut.tx)
-    logs = {name: model.trace(getattr(dut, name))
-            for name in ("raw_valid", "raw", "new", "rates", "dt", "sensor_fault")}
+    logs = {name: model.trace(value) for name, value in (
+        ("raw_valid", dut.raw.valid), ("raw", dut.raw.payload), ("new", dut.o.valid),
+        ("sample", dut.o.payload), ("sensor_fault", dut.sensor_fault))}
     if outputs:
         run.outputs = [model.trace(port) for port in output_ports(dut).values()]
     pins.run(run_cycles(seconds))
     rises = {name: [c for c, v in logs[name] if v] for name in ("raw_valid", "new")}
-    index, word = (dut.raw.shape()[name] for name in ("index", "word"))
+    words, samples = dut.raw.payload.shape(), dut.o.payload.shape()
     for cycle in rises["raw_valid"]:
-        raw = value_at(logs["raw"], cycle)
-        run.words.append((raw >> index.offset & (1 << index.width) - 1,
-                          raw >> word.offset & (1 << word.width) - 1))
-    rate = dut.rates.shape().elem_shape.width
+        raw = words.from_bits(value_at(logs["raw"], cycle))
+        run.words.append((raw.index, raw.word))
     for cycle in rises["new"]:
-        rates = value_at(logs["rates"], cycle)
-        rates = [rates >> (a * rate) & (1 << rate) - 1 for a in range(3)]
-        run.sets.append(([r - (r >> (rate - 1) << rate) for r in rates],
-                         value_at(logs["dt"], cycle)))
+        sample = samples.from_bits(value_at(logs["sample"], cycle))
+        run.sets.append(([sample.rates[a] for a in range(3)], sample.dt))
     starts = [segment.start for segment in emulator.log]
     for cycle, value in logs["sensor_fault"][1:]:
         run.fault_changes.append((value, bisect.bisect_right(starts, cycle)))

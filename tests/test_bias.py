@@ -19,12 +19,11 @@ def run_summer(dut, rates, dt, *, hold=()):
     async def testbench(ctx):
         for k, (r, d) in enumerate(zip(rates, dt)):
             remaining.append((ctx.get(dut.remaining), ctx.get(dut.init_done)))
-            ctx.set(dut.rates, [int(x) for x in r])
-            ctx.set(dut.dt, int(d))
-            ctx.set(dut.new, 1)
+            ctx.set(dut.i.payload, {"rates": [int(x) for x in r], "dt": int(d)})
+            ctx.set(dut.i.valid, 1)
             ctx.set(dut.o.ready, k not in hold and k - 1 not in hold)
             await ctx.tick()
-            ctx.set(dut.new, 0)
+            ctx.set(dut.i.valid, 0)
             for _ in range(3):
                 ready = k not in hold
                 ctx.set(dut.o.ready, ready)

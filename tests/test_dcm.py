@@ -155,11 +155,10 @@ def test_core_from_the_sensor_interface(architecture, n, spacing):
         ctx.set(dut.o.ready, 1)
         for r, d in zip(rates, dt):
             status.append((ctx.get(dut.init_done), ctx.get(dut.remaining)))
-            ctx.set(dut.rates, [int(x) for x in r])
-            ctx.set(dut.dt, int(d))
-            ctx.set(dut.new, 1)
+            ctx.set(dut.i.payload, {"rates": [int(x) for x in r], "dt": int(d)})
+            ctx.set(dut.i.valid, 1)
             await ctx.tick()
-            ctx.set(dut.new, 0)
+            ctx.set(dut.i.valid, 0)
             for _ in range(spacing):
                 _, _, valid, roll, pitch, yaw = await ctx.tick().sample(
                     dut.o.valid, dut.o.payload.roll, dut.o.payload.pitch, dut.o.payload.yaw)

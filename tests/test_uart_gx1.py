@@ -182,15 +182,16 @@ def run_interface(dut, packets, gap_every=3):
                 ctx.set(dut.i.payload.word, word)
                 ctx.set(dut.i.payload.index, index)
                 await ctx.tick()
-                # ``new`` rises with the ticks word (index 9) and only then.
-                assert ctx.get(dut.new) == (index == WORDS - 1)
+                # A set comes out with the ticks word (index 9) and only then.
+                assert ctx.get(dut.o.valid) == (index == WORDS - 1)
                 if index == WORDS - 1:
-                    sets.append(([ctx.get(dut.rates[a]) for a in range(3)], ctx.get(dut.dt)))
+                    sample = ctx.get(dut.o.payload)
+                    sets.append(([sample.rates[a] for a in range(3)], sample.dt))
                 n += 1
                 if n % gap_every == 0:
                     ctx.set(dut.i.valid, 0)
                     await ctx.tick()
-                    assert ctx.get(dut.new) == 0
+                    assert ctx.get(dut.o.valid) == 0
 
     simulate(dut, testbench)
     return sets

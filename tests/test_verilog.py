@@ -148,11 +148,11 @@ module tb;
   reg clk = 0, rst = 0, rx = 1;
   wire tx, raw_valid, new_set, streaming, sensor_fault;
   wire [19:0] raw;
-  wire [3*{rw}-1:0] rates;
-  wire [{dw}-1:0] dt;
+  wire [3*{rw}+{dw}-1:0] sample;       // rates X, Y, Z, then dt (sample_layout)
   wire [15:0] good, checksum_errors, framing_errors, skipped, timeouts, overruns;
-  gx1_link dut(.clk(clk), .rst(rst), .rx(rx), .tx(tx), .raw(raw), .raw_valid(raw_valid),
-               .rates(rates), .dt(dt), .\\new (new_set), .streaming(streaming),
+  gx1_link dut(.clk(clk), .rst(rst), .rx(rx), .tx(tx), .raw__payload(raw),
+               .raw__valid(raw_valid), .o__payload(sample), .o__valid(new_set),
+               .streaming(streaming),
                .sensor_fault(sensor_fault), .good(good), .checksum_errors(checksum_errors),
                .framing_errors(framing_errors), .skipped(skipped), .timeouts(timeouts),
                .overruns(overruns));
@@ -164,8 +164,9 @@ module tb;
   integer k, fd;
   always @(negedge clk) begin
     if (raw_valid) $fwrite(fd, "w %0d %0d\\n", raw[19:16], raw[15:0]);
-    if (new_set) $fwrite(fd, "s %0d %0d %0d %0d\\n", $signed(rates[{rw}-1:0]),
-                         $signed(rates[2*{rw}-1:{rw}]), $signed(rates[3*{rw}-1:2*{rw}]), dt);
+    if (new_set) $fwrite(fd, "s %0d %0d %0d %0d\\n", $signed(sample[{rw}-1:0]),
+                         $signed(sample[2*{rw}-1:{rw}]), $signed(sample[3*{rw}-1:2*{rw}]),
+                         sample[3*{rw}+{dw}-1:3*{rw}]);
   end
   initial begin
     $readmemh("at.hex", at);
@@ -206,7 +207,7 @@ def test_icarus_link_replays_the_pysim_run(tmp_path):
     (tmp_path / "level.hex").write_text("".join(f"{v}\n" for _, v in emulator.rx_edges))
     (tmp_path / "tb.v").write_text(LINK_TESTBENCH.format(
         n=len(emulator.rx_edges), cycles=run_cycles(seconds),
-        rw=dut.rates.shape().elem_shape.width, dw=dut.dt.shape().width))
+        rw=dut.o.payload.rates.shape().elem_shape.width, dw=dut.o.payload.dt.shape().width))
     subprocess.run([IVERILOG, "-g2005", "-o", "sim", "tb.v", "gx1_link.v"], cwd=tmp_path,
                    check=True)
     subprocess.run(["vvp", "-n", "sim"], cwd=tmp_path, check=True, capture_output=True)
