@@ -6,8 +6,8 @@ performs basic error checking, and then ... provides signal conversion". Those t
 :class:`GX1Protocol`, :class:`GX1PacketParser` and :class:`GX1SensorInterface`;
 :class:`GX1Link` wires them to the UART of :mod:`hdl.uart`, pin to rates::
 
-    rx pin -> UARTReceiver -> GX1Protocol -> GX1PacketParser -> GX1SensorInterface -> rates, dt
-    tx pin <- UARTTransmitter <-'   (command)       '-> raw words
+    rx pin -> UARTReceiver -> GX1Protocol -> GX1PacketParser -> GX1SensorInterface -> o (data sets)
+    tx pin <- UARTTransmitter <-'   (command)       '-> raw (words)
 
 The parser's behaviour is that of :class:`sim.gx1.ReferenceParser`, decision for decision: it
 searches the received bytes for the header, takes the 23 bytes from there (3DM-GX1 Data
