@@ -5,8 +5,13 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed-stamp
 BUILD   ?= build
 JOBS    ?= 2
+# The ULX3S bitstream that `make ulx3s` builds and `make program` loads.
+ARCH    ?= paper
+DEVICE  ?= 25F
+ULX3S   := $(BUILD)/ulx3s
 
-.PHONY: all demo test verilog ise report fly fmax formal bench tables study clean distclean venv
+.PHONY: all demo test verilog ise report fly fmax formal bench tables study clean distclean venv \
+        ulx3s bitstream program
 
 all: demo
 
@@ -19,9 +24,10 @@ $(STAMP): pyproject.toml
 	touch $@
 
 ## demo: the user-visible outputs (Verilog of every block, the ISE project, the report, a
-## simulated flight: hover and doublets on the bit-accurate model)
-demo: verilog ise report fly
-	@echo "demo outputs: $(BUILD)/verilog/ $(BUILD)/ise/ $(BUILD)/report/resources.md $(BUILD)/fly/"
+## simulated flight: hover and doublets on the bit-accurate model, the ULX3S bitstream)
+demo: verilog ise report fly ulx3s
+	@echo "demo outputs: $(BUILD)/verilog/ $(BUILD)/ise/ $(BUILD)/report/resources.md" \
+	      "$(BUILD)/fly/ $(ULX3S)/"
 
 ## fly: a short hover + doublet flight with the controller's model in the loop (plots, log)
 fly: $(STAMP)
@@ -43,9 +49,27 @@ ise: $(STAMP)
 report: $(STAMP)
 	$(BIN)/gyrostab report --out $(BUILD)/report
 
-## fmax: the whole system routed on ECP5 by nextpnr: an Fmax proxy (not a Spartan-3 figure)
+## fmax: the whole system on the ULX3S's ECP5 at a 100 MHz constraint, 3 seeds: an Fmax proxy
+## (not a Spartan-3 figure)
 fmax: $(STAMP)
 	$(BIN)/gyrostab fmax --out $(BUILD)/fmax
+
+## ulx3s: the default configuration's ULX3S bitstream, $(ULX3S)/gyrostab_$(ARCH)_$(DEVICE).bit
+ulx3s: $(STAMP)
+	$(BIN)/gyrostab bitstream --board ulx3s --device $(DEVICE) --architecture $(ARCH) --out $(ULX3S)
+
+## bitstream: the ULX3S bitstreams of both DCM architectures (Yosys, nextpnr-ecp5, ecppack: pip)
+bitstream: $(STAMP)
+	$(BIN)/gyrostab bitstream --board ulx3s --device $(DEVICE) --architecture paper --out $(ULX3S)
+	$(BIN)/gyrostab bitstream --board ulx3s --device $(DEVICE) --architecture minimal --out $(ULX3S)
+
+## program: load the ULX3S bitstream into the FPGA's SRAM with openFPGALoader, or print the command
+program:
+	@bit=$(ULX3S)/gyrostab_$(ARCH)_$(DEVICE).bit; \
+	test -f $$bit || { echo "$$bit does not exist: run make bitstream first"; exit 1; }; \
+	if command -v openFPGALoader >/dev/null 2>&1; then openFPGALoader -b ulx3s -m $$bit; \
+	else echo "openFPGALoader is not installed; to program the board, run:"; \
+	echo "  openFPGALoader -b ulx3s -m $$bit"; exit 1; fi
 
 ## formal: the formal proofs of the ESC outputs (SymbiYosys, k-induction); also run by make test
 formal: $(STAMP)

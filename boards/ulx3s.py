@@ -158,9 +158,9 @@ def _system_clock(m, platform, pll, constraint):
     """
     m.submodules.clk25 = clk25 = io.Buffer("i", platform.request("clk25", 0, dir="-"))
     m.domains.sync = ClockDomain("sync")
-    # A signal of the top module: Yosys's flattening keeps its name, which the constraint
-    # names (a submodule's port would be merged into it and the constraint lost).
-    clk = Signal()
+    # The constraint names this net; ``keep`` makes Yosys keep the name among its aliases
+    # (it may name the net after a submodule's clock port), where nextpnr finds it.
+    clk = Signal(attrs={"keep": 1})
     if pll:
         m.submodules.pll = pll = SystemPLL()
         m.d.comb += [pll.clk_in.eq(clk25.i), clk.eq(pll.clk_out)]

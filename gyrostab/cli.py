@@ -1,5 +1,5 @@
-"""The ``gyrostab`` command: generate Verilog, report resources, run proofs, studies and
-benchmarks."""
+"""The ``gyrostab`` command: generate Verilog, report resources, build bitstreams, run proofs,
+studies and benchmarks."""
 
 import argparse
 import os
@@ -173,17 +173,66 @@ def _ise(args):
 
 
 def _fmax(args):
-    from hdl.top import Gyrostab
     from hdl.params import Config
-    from .fmax import route
+    from .ecp5 import FlowError
+    from .fmax import measure
     for architecture in args.architecture or ["paper", "minimal"]:
-        fmax, seconds, mapper = route(Gyrostab(Config(architecture=architecture)),
-                                      os.path.join(args.out, architecture), "gyrostab")
-        for clock, mhz in fmax.items():
-            verdict = "met" if mhz >= 100 else "missed"
-            print(f"{architecture:8s} {mhz:7.1f} MHz routed on ECP5 LFE5U-25F (a cross-family "
-                  f"proxy, not a Spartan-3 figure; LUTs mapped by {mapper}; target >= 100 "
-                  f"MHz: {verdict}; {seconds:.0f} s)")
+        try:
+            builds = measure(Config(architecture=architecture),
+                             os.path.join(args.out, architecture), seeds=args.seed or (1, 2, 3),
+                             target_mhz=args.target, device=args.device)
+        except FlowError as error:
+            raise SystemExit(f"gyrostab fmax: {error}") from None
+        for b in builds:
+            print(f"{architecture:8s} seed {b.seed}: " + "\n  ".join(b.summary()))
+        worst = min((t for b in builds for t in b.timing), key=lambda t: t.fmax_mhz)
+        print(f"{architecture:8s} {worst.fmax_mhz:7.2f} MHz routed on ECP5 LFE5U-{args.device} "
+              f"(minimum over seeds {', '.join(str(b.seed) for b in builds)}; between the "
+              f"ULX3S's pins; a cross-family proxy, not a Spartan-3 figure); target >= "
+              f"{args.target:g} MHz: {'met' if worst.fmax_mhz >= args.target else 'missed'}")
+
+
+def _bitstream(args):
+    from boards.ulx3s import BoardTop, Blinky, ulx3s_platform
+    from hdl.params import Config
+    from .ecp5 import FlowError, TimingError, build, read_back
+    constraint = None if args.constraint is None else round(args.constraint * 1e6)
+    platform = ulx3s_platform(args.device)
+    if args.design == "blinky":
+        top, name = Blinky(constraint), f"blinky_{args.device}"
+    else:
+        top = BoardTop(Config(architecture=args.architecture), clock_constraint=constraint)
+        name = f"gyrostab_{args.architecture}_{args.device}"
+    command = "gyrostab bitstream"
+    for ext in ("bit", "svf"):        # a failed build's, from an earlier run
+        stale = os.path.join(args.out, f"{name}.timing-failed.{ext}")
+        if os.path.exists(stale):
+            os.remove(stale)
+    try:
+        result = build(platform, top, name, args.out, seed=args.seed)
+    except (FlowError, ValueError) as error:
+        raise SystemExit(f"{command}: {error}") from None
+    summary = [f"{name} on the {args.board} ({platform.device}-{platform.speed}"
+               f"{platform.package}):", *result.summary()]
+    with open(os.path.join(args.out, f"{name}.timing.txt"), "w") as f:
+        f.write("\n".join(summary) + "\n")
+    print("\n".join(summary))
+    try:
+        result.check()
+    except TimingError as error:
+        # Not a file to flash: renamed so that `make program` cannot pick it up.
+        for ext in ("bit", "svf"):
+            path = result.files[ext]
+            if os.path.exists(path):
+                os.replace(path, path[:-len(ext)] + f"timing-failed.{ext}")
+        raise SystemExit(f"{command}: {error} (the bitstream is "
+                         f"{name}.timing-failed.bit)") from None
+    try:
+        tiles = read_back(result.bitstream, platform.device)
+    except FlowError as error:
+        raise SystemExit(f"{command}: {error}") from None
+    print(f"written: {result.files['bit']} {result.files['svf']} (read back by ecpunpack: "
+          f"{platform.device}, {tiles} tiles)")
 
 
 def _fly(args):
@@ -213,6 +262,10 @@ def _fly(args):
 def _bench(args):
     from .bench import main
     main(args)
+
+
+#: The ULX3S's parts (boards.ulx3s.DEVICES; restated so that --help needs no board import).
+_ULX3S_DEVICES = ("12F", "25F", "45F", "85F")
 
 
 def _add_block_option(parser):
@@ -391,15 +444,50 @@ def build_parser():
     p.set_defaults(func=_ise)
 
     p = sub.add_parser("fmax", formatter_class=formatter,
-                       help="routed Fmax of the whole system on ECP5 (a cross-family proxy)",
-                       description="Synthesise the whole system for a Lattice ECP5 (LFE5U-25F)"
-                                   " and place and route it with nextpnr-ecp5: an Fmax proxy, "
-                                   "Spartan-3 having no open timing model.")
+                       help="routed Fmax of the whole system on the ULX3S's ECP5 (a "
+                            "cross-family proxy)",
+                       description="Build the whole system on the ULX3S (LFE5U-25F, speed 6) "
+                                   "with the bitstream flow, its clock constrained to the "
+                                   "target, on several placement seeds, and report the "
+                                   "minimum routed Fmax: a proxy, Spartan-3 having no open "
+                                   "timing model.")
     p.add_argument("--architecture", choices=("paper", "minimal"), action="append",
                    default=None, help="DCM architecture; repeatable (default: both)")
+    p.add_argument("--seed", metavar="N", type=int, action="append", default=None,
+                   help="placement seed; repeatable (default: 1, 2 and 3)")
+    p.add_argument("--target", metavar="MHZ", type=float, default=100.0,
+                   help="the clock's constraint (default: %(default)s, twice the clock)")
+    p.add_argument("--device", choices=_ULX3S_DEVICES, default="25F",
+                   help="the ULX3S's ECP5 (default: %(default)s)")
     p.add_argument("--out", metavar="DIR", default="build/fmax",
                    help="working directory (default: %(default)s)")
     p.set_defaults(func=_fmax)
+
+    p = sub.add_parser("bitstream", formatter_class=formatter,
+                       help="build a bitstream for the ULX3S with the open toolchain",
+                       description="Build the whole system (or a blinky) for an ECP5 board "
+                                   "with amaranth's Trellis toolchain on the YoWASP tools "
+                                   "(Yosys, nextpnr-ecp5, ecppack), print the routed timing "
+                                   "and read the bitstream back with ecpunpack. Exits non-zero"
+                                   " when routing misses the clock's constraint.")
+    p.add_argument("--board", choices=("ulx3s",), default="ulx3s",
+                   help="the board (default: %(default)s)")
+    p.add_argument("--device", choices=_ULX3S_DEVICES, default="25F",
+                   help="the board's ECP5, LFE5U-<DEVICE> (default: %(default)s)")
+    p.add_argument("--architecture", choices=("paper", "minimal"), default="paper",
+                   help="the DCM engine's architecture (default: %(default)s)")
+    p.add_argument("--design", choices=("system", "blinky"), default="system",
+                   help="the whole system, or a counter on the LEDs for bringing a board up "
+                        "(default: %(default)s)")
+    p.add_argument("--seed", metavar="N", type=int, default=1,
+                   help="nextpnr's placement seed (default: %(default)s)")
+    p.add_argument("--constraint", metavar="MHZ", type=float, default=None,
+                   help="constrain the system clock to MHZ instead of its frequency, to "
+                        "check a margin (default: %(default)s, the clock's frequency)")
+    p.add_argument("--out", metavar="DIR", default="build/ulx3s",
+                   help="build directory: <name>.bit, .svf, .timing.txt and the tools' "
+                        "files (default: %(default)s)")
+    p.set_defaults(func=_bitstream)
 
     p = sub.add_parser("bench", formatter_class=formatter,
                        help="measure model and simulator throughput",

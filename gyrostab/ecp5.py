@@ -96,13 +96,13 @@ class CriticalPath:
 
     start, end : the cells it leaves and reaches
     delay_ns : its delay, clock-to-output and setup included
-    logic_levels : the cells it passes through
+    cells : the cells it passes through (each carry-chain step counts as one)
     sources : the project's source lines its nets come from, in path order
     """
     start: str
     end: str
     delay_ns: float
-    logic_levels: int
+    cells: int
     sources: tuple
 
     def describe(self, max_sources=4):
@@ -111,8 +111,8 @@ class CriticalPath:
             shown = self.sources if len(self.sources) <= max_sources else (
                 *self.sources[:max_sources - 1], "...", self.sources[-1])
             where = f" via {', '.join(shown)}"
-        return (f"{self.start} -> {self.end}, {self.delay_ns:.2f} ns, {self.logic_levels} "
-                f"logic levels{where}")
+        return (f"{self.start} -> {self.end}, {self.delay_ns:.2f} ns through {self.cells} "
+                f"cells{where}")
 
     @classmethod
     def from_report(cls, steps):
@@ -124,7 +124,7 @@ class CriticalPath:
                     sources.append(match.group(1))
         return cls(start=steps[0]["from"]["cell"], end=steps[-1]["to"]["cell"],
                    delay_ns=sum(step["delay"] for step in steps),
-                   logic_levels=sum(step["type"] == "logic" for step in steps),
+                   cells=sum(step["type"] == "logic" for step in steps),
                    sources=tuple(sources))
 
 
