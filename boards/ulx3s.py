@@ -7,13 +7,14 @@ pins amaranth-boards names ``"N+"`` and ``"N-"`` (the board's GPn and GNn). The 
 signals are added here on that connector.
 
 Pins. The balls come from amaranth-boards; two public ULX3S constraint sources agree with it
-for every header pin used here: the board designer's ``ulx3s_v20.lpf`` (emard/ulx3s,
-boards v2.x and v3.0.x) and the ``PIN-MAPPING.md`` table of ulx3s/ulx3s-pinout (boards v3.1.6
-and v3.1.7). The physical header numbers (J2 pin N) come from that table alone, which gives
-them for the female right-angle header; the schematic itself was not read here. The table
-marks J2's supply pins 1-2 and 19-20 as 3.3 V, 3-4 and 21-22 as ground, 39 and 40 as 5 V.
-Pins GP/GN 14-17 (J2 5-12) share the on-board ADC's inputs and GP/GN 11-13 the ESP32's
-GPIOs (both sources), so nothing is put there.
+for every header pin used here: ``doc/constraints/ulx3s_v20.lpf`` of the board's repository
+(emard/ulx3s; boards v2.x and v3.0.x) and the ``PIN-MAPPING.md`` table of ulx3s/ulx3s-pinout
+(boards v3.1.6 and v3.1.7). The physical header numbers (J2 pin N) come from that table
+alone, which gives them for the female right-angle header; the schematic itself was not read
+here. The table marks J2's pins 1-2 and 19-20 as 3.3 V, 3-4, 21-22 and 37-38 as ground, 39 as
+5 V in and 40 as 5 V out. GP/GN 14-17 (J2 5-12) share the on-board ADC's inputs (both
+sources) and GP/GN 11-13 (J1) the ESP32's GPIOs (the .lpf; the table names 12-13), so
+nothing is put there.
 
 ======================  ===========  =====  ======  ===========================
 signal                  gpio 0 pin   GPIO   ball    J2 pin

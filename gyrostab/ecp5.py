@@ -266,13 +266,13 @@ def build(platform, top, name, directory, *, seed=1, **overrides):
         lost = _LOST_CONSTRAINT.findall(f.read())
     if lost:
         raise FlowError(f"nextpnr-ecp5 ignored the clock constraint on {', '.join(lost)} (no "
-                        f"such net after synthesis; constrain a signal of the top module)")
+                        f"such net after synthesis: constrain a signal that has "
+                        f"attrs={{'keep': 1}})")
     with open(products["report.json"]) as f:
         report = json.load(f)
     return Build(name, directory, seed, seconds, read_timing(report), read_utilisation(report),
                  {"bit": products["bit"], "svf": products["svf"],
-                  "report": products["report.json"],
-                  "log": log})
+                  "report": products["report.json"], "log": log})
 
 
 def read_back(bitstream, device, ecppack_opts=("--compress",)):
