@@ -196,21 +196,24 @@ def _bitstream(args):
     from boards.ulx3s import BoardTop, Blinky, ulx3s_platform
     from hdl.params import Config
     from .ecp5 import FlowError, TimingError, build, read_back
+    command = "gyrostab bitstream"
     constraint = None if args.constraint is None else round(args.constraint * 1e6)
     platform = ulx3s_platform(args.device)
-    if args.design == "blinky":
-        top, name = Blinky(constraint), f"blinky_{args.device}"
-    else:
-        top = BoardTop(Config(architecture=args.architecture), clock_constraint=constraint)
-        name = f"gyrostab_{args.architecture}_{args.device}"
-    command = "gyrostab bitstream"
+    try:
+        if args.design == "blinky":
+            top, name = Blinky(constraint), f"blinky_{args.device}"
+        else:
+            top = BoardTop(Config(architecture=args.architecture), clock_constraint=constraint)
+            name = f"gyrostab_{args.architecture}_{args.device}"
+    except ValueError as error:
+        raise SystemExit(f"{command}: {error}") from None
     for ext in ("bit", "svf"):        # a failed build's, from an earlier run
         stale = os.path.join(args.out, f"{name}.timing-failed.{ext}")
         if os.path.exists(stale):
             os.remove(stale)
     try:
         result = build(platform, top, name, args.out, seed=args.seed)
-    except (FlowError, ValueError) as error:
+    except FlowError as error:
         raise SystemExit(f"{command}: {error}") from None
     summary = [f"{name} on the {args.board} ({platform.device}-{platform.speed}"
                f"{platform.package}):", *result.summary()]
@@ -454,7 +457,7 @@ def build_parser():
     p.add_argument("--architecture", choices=("paper", "minimal"), action="append",
                    default=None, help="DCM architecture; repeatable (default: both)")
     p.add_argument("--seed", metavar="N", type=int, action="append", default=None,
-                   help="placement seed; repeatable (default: 1, 2 and 3)")
+                   help="placement seed; repeatable (default: %(default)s, for 1, 2 and 3)")
     p.add_argument("--target", metavar="MHZ", type=float, default=100.0,
                    help="the clock's constraint (default: %(default)s, twice the clock)")
     p.add_argument("--device", choices=_ULX3S_DEVICES, default="25F",

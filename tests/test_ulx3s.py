@@ -9,6 +9,7 @@ from amaranth.back import rtlil
 from amaranth.hdl import Fragment
 
 from boards.ulx3s import DEVICES, PINS, BoardTop, Blinky, SystemPLL, ulx3s_platform
+from gyrostab.cli import _ULX3S_DEVICES, main
 from gyrostab.crosssim import SCENARIO
 from gyrostab.verilog import convert
 from hdl.params import Config
@@ -119,3 +120,22 @@ def test_a_bypassed_pll_leaves_the_oscillators_constraint():
     lpf = _plan(BoardTop(SCENARIO.config("paper"), pll=False)).files["top.lpf"]
     assert "FREQUENCY NET" not in lpf
     assert 'FREQUENCY PORT "clk25_0__io" 25000000.0 HZ;' in lpf
+
+
+@pytest.mark.parametrize("option, value, choices", [
+    ("--board", "icebreaker", "'ulx3s'"),
+    ("--device", "30F", "'12F', '25F', '45F', '85F'"),
+    ("--architecture", "fast", "'paper', 'minimal'"),
+])
+def test_an_unknown_choice_is_a_one_line_error_listing_the_valid_ones(capsys, option, value,
+                                                                     choices):
+    with pytest.raises(SystemExit) as stop:
+        main(["bitstream", option, value])
+    assert stop.value.code == 2
+    error = capsys.readouterr().err.splitlines()[-1]
+    assert error == (f"gyrostab bitstream: error: argument {option}: invalid choice: "
+                     f"'{value}' (choose from {choices})")
+
+
+def test_the_commands_device_choices_are_the_boards():
+    assert _ULX3S_DEVICES == tuple(DEVICES)
