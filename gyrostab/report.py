@@ -30,6 +30,7 @@ from hdl.fpmath import Latency
 
 from . import __version__
 from .blocks import BLOCKS, GROUPS, DEVICES
+from .verilog import signature_ports
 
 
 __all__ = ["DEVICES", "SYNTH_COMMAND", "YOSYS_SCRIPT", "Resources", "count_resources",
@@ -122,7 +123,7 @@ def synthesize(component, name, workdir):
     os.makedirs(workdir, exist_ok=True)
     il, stat = f"{name}.il", f"{name}.stat.json"
     with open(os.path.join(workdir, il), "w") as f:
-        f.write(rtlil.convert(component, name=name))
+        f.write(rtlil.convert(component, name=name, ports=signature_ports(component)))
     errors = []
     for mapper, script in (("abc9", YOSYS_SCRIPT), ("abc", FALLBACK_SCRIPT)):
         # YoWASP tools see the working directory only, so paths are relative to it.

@@ -16,7 +16,7 @@ continuous assignments and clocked blocks only and simulates the same everywhere
 import os
 
 from amaranth.back import rtlil
-from amaranth.hdl import Fragment, Value
+from amaranth.hdl import Const, Fragment, Value
 from amaranth.hdl._ir import PortDirection     # as amaranth.back.rtlil.convert uses it
 from amaranth.lib import wiring
 # The Yosys Amaranth itself runs (its built-in one unless AMARANTH_USE_YOSYS says otherwise).
@@ -25,7 +25,8 @@ from amaranth._toolchain.yosys import find_yosys
 from . import __version__
 
 
-__all__ = ["convert", "convert_with_names", "rtlil_to_verilog", "header", "emit_verilog"]
+__all__ = ["signature_ports", "convert", "convert_with_names", "rtlil_to_verilog", "header",
+           "emit_verilog"]
 
 
 #: Attributes that only mean something to Amaranth (as ``strip_internal_attrs`` removes them).
@@ -43,8 +44,24 @@ def rtlil_to_verilog(text, strip_internal_attrs=False):
     return find_yosys(lambda version: version >= (0, 40)).run(["-q", "-"], "\n".join(script))
 
 
+def signature_ports(component):
+    """The ports of ``component``'s signature, named and directed as
+    ``amaranth.back.rtlil.convert`` names them, without its constant members: an always-ready
+    stream's ``ready`` is the constant 1, not a wire, and Amaranth makes no port of it."""
+    ports = {}
+    for path, member, value in component.signature.flatten(component):
+        value = Value.cast(value)
+        if isinstance(value, Const):
+            continue
+        direction = PortDirection.Input if member.flow == wiring.In else PortDirection.Output
+        ports["__".join(map(str, path))] = (value, direction)
+    return ports
+
+
 def convert(elaboratable, name="top", ports=None):
     """Verilog for ``elaboratable`` (a component's ports come from its signature)."""
+    if ports is None and isinstance(elaboratable, wiring.Component):
+        ports = signature_ports(elaboratable)
     return rtlil_to_verilog(rtlil.convert(elaboratable, name=name, ports=ports))
 
 
@@ -52,11 +69,8 @@ def convert_with_names(component, name="top"):
     """:func:`convert` of a component, and where its signals went: a map from each signal
     to its Verilog ``(module, ..., wire)`` (the module path is the instance path)."""
     # As amaranth.back.rtlil.convert, which drops the names.
-    ports = {}
-    for path, member, value in component.signature.flatten(component):
-        direction = PortDirection.Input if member.flow == wiring.In else PortDirection.Output
-        ports["__".join(map(str, path))] = (Value.cast(value), direction)
-    text, names = rtlil.convert_fragment(Fragment.get(component, None), ports, name)
+    text, names = rtlil.convert_fragment(Fragment.get(component, None),
+                                         signature_ports(component), name)
     return rtlil_to_verilog(text), names
 
 
