@@ -424,24 +424,33 @@ def _compile(source, output, opt, includes, cwd):
           "-c", "-o", output, source], cwd)
 
 
-def _runtime(cache, jobs):
-    """The Verilator runtime's objects, compiled once per cache."""
-    root = _root()
-    version = _version()
-    key = hashlib.sha256(f"{version}\n{root}\n{_FAST}\n{_FLAGS}".encode()).hexdigest()[:16]
-    path = os.path.join(cache, f"runtime-{key}")
+def _cached(path, make):
+    """The directory ``path``, made once by ``make(work)`` in a directory of this process's
+    and renamed into place, under a lock: processes that share the cache build it once."""
     with _Lock(path + ".lock"):
         if not os.path.isdir(path):
             work = path + f".{os.getpid()}"
             shutil.rmtree(work, ignore_errors=True)
             os.makedirs(work)
-            include = os.path.join(root, "include")
-            with ThreadPoolExecutor(jobs) as pool:
-                list(pool.map(lambda name: _compile(
-                    os.path.join(include, name), name.replace(".cpp", ".o"), _FAST,
-                    [include, os.path.join(include, "vltstd")], work), _RUNTIME))
+            make(work)
             os.rename(work, path)
-    return path, version
+    return path
+
+
+def _runtime(cache, jobs):
+    """The Verilator runtime's objects, compiled once per cache."""
+    root = _root()
+    version = _version()
+    key = hashlib.sha256(f"{version}\n{root}\n{_FAST}\n{_FLAGS}".encode()).hexdigest()[:16]
+    include = os.path.join(root, "include")
+
+    def compile_runtime(work):
+        with ThreadPoolExecutor(jobs) as pool:
+            list(pool.map(lambda name: _compile(
+                os.path.join(include, name), name.replace(".cpp", ".o"), _FAST,
+                [include, os.path.join(include, "vltstd")], work), _RUNTIME))
+
+    return _cached(os.path.join(cache, f"runtime-{key}"), compile_runtime), version
 
 
 def _build(verilog, top, publics, cache, jobs):
@@ -451,14 +460,8 @@ def _build(verilog, top, publics, cache, jobs):
     runtime, version = _runtime(cache, jobs)
     key = hashlib.sha256("\n".join([version, _SHIM, top, repr(sorted(publics)),
                                     verilog]).encode()).hexdigest()[:24]
-    path = os.path.join(cache, f"{top}-{key}")
-    with _Lock(path + ".lock"):
-        if not os.path.isdir(path):
-            work = path + f".{os.getpid()}"
-            shutil.rmtree(work, ignore_errors=True)
-            os.makedirs(work)
-            _verilate(verilog, top, publics, runtime, work, jobs)
-            os.rename(work, path)
+    path = _cached(os.path.join(cache, f"{top}-{key}"),
+                   lambda work: _verilate(verilog, top, publics, runtime, work, jobs))
     with open(os.path.join(path, "ports.txt")) as f:
         ports = [(_demangle(member), int(width))
                  for member, width in (line.split() for line in f)]
