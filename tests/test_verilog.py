@@ -26,8 +26,16 @@ IVERILOG = "iverilog"
 needs_iverilog = pytest.mark.usefixtures("icarus")
 
 
-def test_every_block_converts_with_header(tmp_path):
-    paths = emit_verilog(str(tmp_path))
+@pytest.fixture(scope="module")
+def emitted(tmp_path_factory):
+    """Every block's Verilog, emitted once for the tests that read it (they share an xdist
+    group, so one worker converts)."""
+    return emit_verilog(str(tmp_path_factory.mktemp("verilog")))
+
+
+@pytest.mark.xdist_group("emitted-verilog")
+def test_every_block_converts_with_header(emitted):
+    paths = emitted
     assert [p.rsplit("/", 1)[1] for p in paths] == [f"{b.name}.v" for b in BLOCKS]
     for block, path in zip(BLOCKS, paths):
         with open(path) as f:
@@ -39,8 +47,9 @@ def test_every_block_converts_with_header(tmp_path):
 
 
 @needs_iverilog
-def test_every_block_lints_in_icarus(tmp_path):
-    for path in emit_verilog(str(tmp_path)):
+@pytest.mark.xdist_group("emitted-verilog")
+def test_every_block_lints_in_icarus(emitted):
+    for path in emitted:
         proc = subprocess.run([IVERILOG, "-g2005", "-Wall", "-o", "/dev/null", path],
                               capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
