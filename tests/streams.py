@@ -5,6 +5,8 @@ a :class:`Run`: the packed output payloads in order, for each its latency (the c
 the input transfer to the first cycle its result was valid), and the cycles the whole run
 took. Random gaps on the input and back-pressure on the output exercise the handshake; VCDs
 are written (one per named run) into the folder named by ``GYROSTAB_VCD`` when it is set.
+:func:`run_stream_verilated` is the same run without gaps on the unit's emitted Verilog in
+Verilator, for long ones.
 """
 
 import os
@@ -13,6 +15,8 @@ from typing import NamedTuple
 
 from amaranth.lib import data
 from amaranth.sim import Simulator
+
+from gyrostab.verilated import VerilatedModel
 
 
 def _raw(payload):
@@ -83,3 +87,22 @@ def run_stream(dut, inputs, *, sink="i", source="o", valid_prob=1.0, ready_prob=
     else:
         sim.run()
     return Run(outputs, latencies, cycles[0])
+
+
+def run_stream_verilated(dut, inputs, *, sink="i", source="o", max_cycles=None):
+    """:func:`run_stream` without gaps or back-pressure (``valid_prob`` and ``ready_prob``
+    1) on the emitted Verilog of ``dut`` in Verilator: the same :class:`Run`."""
+    i, o = getattr(dut, sink), getattr(dut, source)
+    limit = max_cycles if max_cycles is not None else 200 * (len(inputs) + 10)
+    model = VerilatedModel(dut)
+    model.set(o.ready, 1)
+    taken, given = model.record(i), model.record(o)
+    model.feed(i, inputs)
+    while len(given) < len(inputs) and model.cycle < limit:
+        model.run(min(limit, model.cycle + 10 * len(inputs) + 100))
+    if len(given) < len(inputs):
+        raise AssertionError(f"{len(given)} of {len(inputs)} results after {limit} cycles")
+    given = given[:len(inputs)]
+    # Always ready: a result is taken at the first edge it is valid.
+    return Run([payload for _, payload in given],
+               [out - into for (out, _), (into, _) in zip(given, taken)], given[-1][0] + 1)

@@ -1,5 +1,6 @@
 """The float units in pysim against the bit-accurate model: corner table, random vectors,
-latency, handshake, parameter errors."""
+latency, handshake, parameter errors (the iterative adder's random vectors in Verilator, on its
+emitted Verilog, their first ones in pysim too)."""
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from hdl.fpmath import (FloatFormat, FixedFormat, FloatAdd, FloatMul, FixedToFlo
                         FloatToFixed, ADD_ARCHITECTURES, CONVERTER_ARCHITECTURES)
 from sim import fpmodel
 from components import rejection
-from streams import run_stream
+from streams import run_stream, run_stream_verilated
 from vectors import (corner_pairs, random_pairs, word, pack_operands, pack_results,
                      model_add)
 
@@ -38,15 +39,33 @@ def _mismatches(got, want, a, b):
     return [(hex(int(a[k])), hex(int(b[k])), hex(got[k]), hex(want[k])) for k in bad[:5]], len(bad)
 
 
+def _add_vectors(fmt, arch):
+    # The iterative adder takes ~25 cycles an operation: a quarter of the random pairs (every
+    # corner stays; its Verilog runs 20 000 more in Icarus, test_verilog.py).
+    n = N_RANDOM if arch == "parallel" else N_RANDOM // 4
+    return _vectors(fmt, seed=fmt.width + len(arch), n=n)
+
+
+@pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
+def test_iterative_add_begins_as_in_pysim(fmt, verilator):
+    """The first 300 operations of the iterative adder's run below in pysim and in
+    Verilator: the same results after the same cycles."""
+    a, b, sub = (v[:300] for v in _add_vectors(fmt, "iterative"))
+    runs = [run(FloatAdd(fmt, "iterative"), pack_operands(fmt, a, b, sub))
+            for run in (run_stream, run_stream_verilated)]
+    assert runs[0] == runs[1]
+
+
 @pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
 @pytest.mark.parametrize("arch", ADD_ARCHITECTURES)
-def test_add_matches_model(fmt, arch):
-    # The iterative adder takes ~25 cycles an operation in pysim: a quarter of the random
-    # pairs (every corner stays; its Verilog runs 20 000 more in Icarus, test_verilog.py).
-    n = N_RANDOM if arch == "parallel" else N_RANDOM // 4
-    a, b, sub = _vectors(fmt, seed=fmt.width + len(arch), n=n)
+def test_add_matches_model(fmt, arch, request):
+    a, b, sub = _add_vectors(fmt, arch)
     dut = FloatAdd(fmt, arch)
-    run = run_stream(dut, pack_operands(fmt, a, b, sub), vcd_name=f"add_{arch}_{fmt.width}")
+    if arch == "parallel":
+        run = run_stream(dut, pack_operands(fmt, a, b, sub), vcd_name=f"add_{arch}_{fmt.width}")
+    else:       # in Verilator (its first operations in pysim too, above)
+        request.getfixturevalue("verilator")
+        run = run_stream_verilated(dut, pack_operands(fmt, a, b, sub))
     want = pack_results(fmt, *model_add(fmt, a, b, sub))
     first, count = _mismatches(run.outputs, want, a, b)
     assert count == 0, f"{count} mismatches, first: {first}"
