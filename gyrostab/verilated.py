@@ -509,6 +509,13 @@ def _verilate(verilog, top, publics, runtime, work, jobs):
     shutil.rmtree(obj)
 
 
+def _check_width(name, width):
+    if width > 32 * _MAX_WORDS:
+        raise ValueError(f"{name} is {width} bits wide; the harness handles at most "
+                         f"{32 * _MAX_WORDS}")
+    return width
+
+
 def _words(value, width):
     n = (width + 31) // 32
     value &= (1 << width) - 1
@@ -591,6 +598,8 @@ class VerilatedModel:
         self._handle = lib.vm_new()
         self._index = {port: k for k, (port, _) in enumerate(ports)}
         self._widths = [width for _, width in ports]
+        for port, width in ports:
+            _check_width(port, width)
         for required in ("clk", "rst"):
             if required not in self._index:
                 raise ValueError(f"the design has no {required} port (a sync domain)")
@@ -621,7 +630,8 @@ class VerilatedModel:
                 if sig < 0:
                     raise ValueError(f"{memory}[{index}] is not a public memory word")
                 self._index[key] = sig
-                self._widths.append(self._lib.vm_width(self._handle, sig))
+                self._widths.append(_check_width(memory, self._lib.vm_width(self._handle,
+                                                                             sig)))
             return self._index[key]
         if isinstance(target, str):
             if target in self._index:
@@ -637,13 +647,14 @@ class VerilatedModel:
                 scope, var = self._probes[target]
                 sig = self._lib.vm_find(self._handle, scope.encode(), var.encode(), 0)
                 if sig < 0:
-                    raise ValueError(f"{target!r} was optimised away or is not public")
+                    raise ValueError(f"{var} in {scope} was optimised away or is not public")
                 self._index[key] = sig
-                self._widths.append(self._lib.vm_width(self._handle, sig))
+                self._widths.append(_check_width(var, self._lib.vm_width(self._handle, sig)))
             return self._index[key]
         raise ValueError(f"{target!r} is neither a port nor a probe of the design")
 
     def width(self, target):
+        """The width of ``target`` in bits."""
         return self._widths[self._signal(target)]
 
     def set(self, target, value):
