@@ -1,7 +1,9 @@
 """The emitted Verilog: every registered block converts, lints in Icarus; the float units'
-Verilog, simulated by Icarus Verilog, matches the bit-accurate model, the GX1 link's replays a
-pysim run with the sensor emulator, and the DCM engine's matches the attitude model over long
-renormalised runs (too long for pysim)."""
+Verilog matches the bit-accurate model, the GX1 link's replays a pysim run with the sensor
+emulator, and the DCM engine's matches the attitude model over long renormalised runs: in
+Icarus Verilog, whose event-driven semantics the emitted Verilog must meet too
+(gyrostab/verilog.py), but for the longest runs (the iterative adder's 20 000 operations, the
+DCM's 600 updates), which go through Verilator and their first tenth through Icarus."""
 
 import subprocess
 from fractions import Fraction
@@ -19,7 +21,9 @@ from linkrun import BAUD, CLK, run_link, run_cycles, random_rates
 from sim import attitude, fpmodel
 from sim.gx1 import GX1Emulator, FaultInjector, FAULT_KINDS
 from vectors import corner_pairs, random_pairs, pack_operands, pack_results, model_add
-from test_dcm import sensor_samples, model_run, RATE_WIDTH, RATE_FRAC, DT_WIDTH, TIME_SCALE
+from streams import run_stream_verilated
+from test_dcm import (sensor_samples, model_run, run_engine_verilated, RATE_WIDTH, RATE_FRAC,
+                      DT_WIDTH, TIME_SCALE)
 
 
 IVERILOG = "iverilog"
@@ -112,23 +116,43 @@ UNITS = [("add_parallel", lambda f: FloatAdd(f, "parallel")),
          ("mul", FloatMul)]
 
 
-@needs_iverilog
-@pytest.mark.parametrize("name, build", UNITS, ids=[u[0] for u in UNITS])
-def test_icarus_matches_model(name, build, tmp_path):
-    fmt = FloatFormat(6, 18)
+def _unit_vectors(name, fmt):
     rng = np.random.default_rng(11)
     ra, rb = random_pairs(fmt, 20_000, rng)
     corners = corner_pairs(fmt)
     a = np.concatenate([[c[1] for c in corners], ra]).astype(np.uint64)
     b = np.concatenate([[c[2] for c in corners], rb]).astype(np.uint64)
     sub = rng.integers(0, 2, len(a)) if name != "mul" else np.zeros(len(a), int)
-    w = fmt.width
-    got = _icarus_run(build(fmt), pack_operands(fmt, a, b, sub), 2 * w + 1, w + 2, tmp_path)
     model = fpmodel.mul(fmt, a, b, flags=True) if name == "mul" else model_add(fmt, a, b, sub)
-    want = pack_results(fmt, *model)
+    return a, b, sub, pack_results(fmt, *model)
+
+
+def _check_unit(got, want, a, b):
     assert len(got) == len(want)
     bad = [k for k in range(len(want)) if got[k] != want[k]]
     assert not bad, f"{len(bad)} mismatches, first {hex(int(a[bad[0]]))} {hex(int(b[bad[0]]))}"
+
+
+@needs_iverilog
+@pytest.mark.parametrize("name, build", UNITS, ids=[u[0] for u in UNITS])
+def test_icarus_matches_model(name, build, tmp_path):
+    # The iterative adder takes ~25 cycles an operation: the corners and the first 2 000
+    # random pairs in Icarus, all of them in Verilator (below).
+    fmt = FloatFormat(6, 18)
+    a, b, sub, want = _unit_vectors(name, fmt)
+    if name == "add_iterative":
+        a, b, sub, want = (v[:2000 + len(corner_pairs(fmt))] for v in (a, b, sub, want))
+    w = fmt.width
+    got = _icarus_run(build(fmt), pack_operands(fmt, a, b, sub), 2 * w + 1, w + 2, tmp_path)
+    _check_unit(got, want, a, b)
+
+
+def test_verilator_iterative_adder_matches_model(verilator):
+    """The iterative adder's Verilog on the corners and 20 000 random pairs, in Verilator."""
+    fmt = FloatFormat(6, 18)
+    a, b, sub, want = _unit_vectors("add_iterative", fmt)
+    run = run_stream_verilated(FloatAdd(fmt, "iterative"), pack_operands(fmt, a, b, sub))
+    _check_unit(run.outputs, want, a, b)
 
 
 @needs_iverilog
@@ -273,11 +297,10 @@ endmodule
 """
 
 
-@needs_iverilog
-@pytest.mark.parametrize("architecture", ["paper", "minimal"])
-def test_icarus_dcm_matches_the_model(architecture, tmp_path):
-    """600 updates of the Fig. 7-like profile with a renormalisation after every 7th: the
-    emitted Verilog's matrix after every update and its angles are the model's."""
+def _renormalised_dcm(architecture):
+    """The long renormalised run: 600 updates of the Fig. 7-like profile with a
+    renormalisation after every 7th, ``(dut, corrected, dt, matrices, angles, formats)``
+    (formats: the rates', dt's and the angles')."""
     fmt, b, angle, n, every = FloatFormat(6, 18), 9, FixedFormat(2, 14), 600, 7
     rates, dt = sensor_samples(20.0, n, b, seed=5)
     corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle, every)
@@ -285,6 +308,29 @@ def test_icarus_dcm_matches_the_model(architecture, tmp_path):
     df = attitude.dt_format(DT_WIDTH, TIME_SCALE)
     dut = DCMEngine(fmt, architecture, rate_fixed=rf, dt_fixed=df, angle=angle,
                     renormalize=every)
+    return dut, corrected, dt, c, angles, (rf, df, angle)
+
+
+@pytest.mark.parametrize("architecture", ["paper", "minimal"])
+def test_verilator_dcm_matches_the_model(architecture, verilator):
+    """The long renormalised run in Verilator: the emitted Verilog's matrix after every
+    update and its angles are the model's."""
+    dut, corrected, dt, c, angles, _ = _renormalised_dcm(architecture)
+    out = run_engine_verilated(dut, corrected, dt)
+    assert len(out) == len(corrected)
+    for k, (matrix, got_angles, _, overflow) in enumerate(out):
+        assert matrix == c[k].tolist(), f"matrix differs after update {k}"
+        assert got_angles == [int(a) for a in angles[k]], f"angles differ after update {k}"
+        assert not overflow
+
+
+@needs_iverilog
+@pytest.mark.parametrize("architecture", ["paper", "minimal"])
+def test_icarus_dcm_matches_the_model(architecture, tmp_path):
+    """The long renormalised run's first 60 updates (eight renormalisations) in Icarus: the
+    emitted Verilog's matrix after every update and its angles are the model's."""
+    dut, corrected, dt, c, angles, (rf, df, angle) = _renormalised_dcm(architecture)
+    n, fmt = 60, dut.fmt
     (tmp_path / "dut.v").write_text(convert(dut, name="dut"))
     w = fmt.width
     if architecture == "paper":
@@ -297,7 +343,7 @@ def test_icarus_dcm_matches_the_model(architecture, tmp_path):
         iw=iw, ow=ow, n=n, matrix_decl=decl, matrix_port=port, matrix=matrix))
     mask = (1 << rf.width) - 1
     payloads = [sum((int(r) & mask) << (k * rf.width) for k, r in enumerate(rates))
-                | int(d) << (3 * rf.width) for rates, d in zip(corrected, dt)]
+                | int(d) << (3 * rf.width) for rates, d in zip(corrected[:n], dt[:n])]
     (tmp_path / "in.hex").write_text("".join(f"{p:x}\n" for p in payloads))
     subprocess.run([IVERILOG, "-g2005", "-o", "sim", "tb.v", "dut.v"], cwd=tmp_path,
                    check=True)
