@@ -22,10 +22,9 @@ import time
 from dataclasses import dataclass
 from fractions import Fraction
 
-from amaranth.hdl import Cat
 from amaranth.sim import Simulator
 
-from .verilated import VerilatedModel, merge
+from .verilated import Timestamped, VerilatedModel, merge, pysim_tracer
 from .verilog import convert
 from hdl.top import Config, Gyrostab, RECEIVER_CHANNELS, status_layout
 from sim.gx1 import GX1Emulator, FaultInjector
@@ -158,34 +157,25 @@ def receiver_edges(clk_freq, sticks, cycles):
     return edges
 
 
-def _outputs(dut):
-    return Cat(dut.esc, dut.tx, dut.status.as_value())
-
-
 def _split(value):
     return value & 0xf, value >> 4 & 1, value >> 5
 
 
 def _pysim(dut, cycles, drive):
     """Run ``dut`` for ``cycles``, the inputs driven by the processes ``drive(sim)`` adds;
-    return the output trace."""
-    changes = []
-
-    async def sampler(ctx):
-        outputs, last = _outputs(dut), None
-        for cycle in range(cycles):
-            await ctx.tick()
-            value = ctx.get(outputs)
-            if value != last:
-                changes.append((cycle, *_split(value)))
-                last = value
-
-    sim = Simulator(dut)
+    return the output trace (logged as the outputs change, not sampled every cycle)."""
+    top = Timestamped(dut)
+    sim = Simulator(top)
     sim.add_clock(1e-6)
     drive(sim)
-    sim.add_testbench(sampler)
+    logs = pysim_tracer(sim, top, [dut.esc, dut.tx, dut.status])
+
+    async def until_the_end(ctx):
+        await ctx.delay(cycles * 1e-6)
+
+    sim.add_testbench(until_the_end)
     sim.run()
-    return Trace(cycles, changes)
+    return Trace(cycles, [change for change in merge(*logs) if change[0] < cycles])
 
 
 def play(pin, edges):
