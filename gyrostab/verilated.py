@@ -426,6 +426,7 @@ def _compile(source, output, opt, includes, cwd):
 
 def _runtime(cache, jobs):
     """The Verilator runtime's objects, compiled once per cache."""
+    os.makedirs(cache, exist_ok=True)
     root = _root()
     version = _version()
     key = hashlib.sha256(f"{version}\n{root}\n{_FAST}\n{_FLAGS}".encode()).hexdigest()[:16]
