@@ -20,6 +20,8 @@ aside) go at once. The float arithmetic is :mod:`sim.fpmodel`'s; nothing here is
 the gateware.
 """
 
+from functools import cache
+
 import numpy as np
 
 # Eq. 10 and the fixed-point formats are generator parameters: they live with the gateware.
@@ -60,6 +62,11 @@ def increments(fmt, rate_fixed, dt_fixed, corrected, dt):
     return fpmodel.mul(fmt, omega, np.asarray(dtf)[..., None])
 
 
+@cache
+def _one(fmt):
+    return fpmodel.encode(fmt, 1.0)
+
+
 def _neg(fmt, words):
     return np.asarray(words, np.uint64) ^ np.uint64(1 << (fmt.width - 1))
 
@@ -69,7 +76,7 @@ def dcm_step(fmt, c, theta):
     ``c`` words ``(..., 9)`` row by row, ``theta`` words ``(..., 3)``."""
     c = np.asarray(c, np.uint64)
     tx, ty, tz = (np.asarray(theta, np.uint64)[..., k] for k in range(3))
-    one = np.broadcast_to(fpmodel.encode(fmt, 1.0), tx.shape)
+    one = np.broadcast_to(_one(fmt), tx.shape)
     # I + Theta x (eq. 7, with Theta = omega dt): columns j of [[1, -tz, ty], [tz, 1, -tx],
     # [-ty, tx, 1]], element (i, j) at [..., i, j].
     m = np.stack([np.stack([one, _neg(fmt, tz), ty], -1),
@@ -94,19 +101,20 @@ def renormalize(fmt, c):
     mul, add, sub = (lambda a, b, f=f: f(fmt, a, b) for f in (fpmodel.mul, fpmodel.add,
                                                              fpmodel.sub))
     c = np.asarray(c, np.uint64)
-    x, y = [c[..., k] for k in range(3)], [c[..., 3 + k] for k in range(3)]
+    rows = c.reshape(c.shape[:-1] + (3, 3))
+    x, y = rows[..., 0, :], rows[..., 1, :]
     half, three = fpmodel.encode(fmt, 0.5), fpmodel.encode(fmt, 3.0)
-    h = mul(add(add(mul(x[0], y[0]), mul(x[1], y[1])), mul(x[2], y[2])), half)
-    x, y = ([sub(x[i], mul(h, y[i])) for i in range(3)],
-            [sub(y[i], mul(h, x[i])) for i in range(3)])
-    z = [sub(mul(x[1], y[2]), mul(x[2], y[1])), sub(mul(x[2], y[0]), mul(x[0], y[2])),
-         sub(mul(x[0], y[1]), mul(x[1], y[0]))]
-    rows = []
-    for r in (x, y, z):
-        n = add(add(mul(r[0], r[0]), mul(r[1], r[1])), mul(r[2], r[2]))
-        scale = mul(sub(three, n), half)
-        rows += [mul(r[i], scale) for i in range(3)]
-    return np.stack(rows, -1)
+    # The same operations on the three elements of a row at once.
+    xy = mul(x, y)
+    h = mul(add(add(xy[..., 0], xy[..., 1]), xy[..., 2]), half)[..., None]
+    x, y = sub(x, mul(h, y)), sub(y, mul(h, x))
+    after, before = [1, 2, 0], [2, 0, 1]          # z_i = x_(i+1) y_(i+2) - x_(i+2) y_(i+1)
+    z = sub(mul(x[..., after], y[..., before]), mul(x[..., before], y[..., after]))
+    r = np.stack([x, y, z], -2)
+    squares = mul(r, r)
+    n = add(add(squares[..., 0], squares[..., 1]), squares[..., 2])
+    scale = mul(sub(three, n), half)[..., None]
+    return mul(r, scale).reshape(c.shape)
 
 
 def propagate(fmt, theta, c0=None, *, renormalize_every=0):

@@ -13,15 +13,17 @@ from amaranth.sim import Simulator
 __all__ = ["simulate", "transact"]
 
 
-def simulate(dut, *testbenches, processes=(), period=1e-6, vcd_name=None):
-    """Run ``dut`` with a clock of ``period`` seconds, the async ``testbenches`` and the
-    background ``processes``, until the testbenches return."""
+def simulate(dut, *testbenches, processes=(), background=(), period=1e-6, vcd_name=None):
+    """Run ``dut`` with a clock of ``period`` seconds, the async ``testbenches``, the
+    ``processes`` and the ``background`` testbenches, until the testbenches return."""
     sim = Simulator(dut)
     sim.add_clock(period)
     for process in processes:
         sim.add_process(process)
     for testbench in testbenches:
         sim.add_testbench(testbench)
+    for testbench in background:
+        sim.add_testbench(testbench, background=True)
     vcd_dir = os.environ.get("GYROSTAB_VCD")
     if vcd_dir and vcd_name:
         os.makedirs(vcd_dir, exist_ok=True)

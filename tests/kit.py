@@ -1,14 +1,20 @@
 """The tests' shared kit: the sensor's constants restated from its protocol (independently of
 hdl/params.py, which tests/test_params.py checks against them), sensor data sets for the
-attitude core and their model run, and the cross-simulation's recorded pysim run, made once
-per test process. The pysim set-up and the stream transaction are :mod:`gyrostab.pysim`'s."""
+attitude core and their model run, the cross-simulation's recorded pysim run, made once
+per test process, the DCM engine driven update by update in pysim and in Verilator, and the
+control law's stick mappings and random inputs. The pysim set-up and the stream transaction
+are :mod:`sim.pysim`'s."""
 
 from fractions import Fraction
 
 import numpy as np
 
 from gyrostab import crosssim
+from gyrostab.verilated import VerilatedModel
+from hdl.dcm_seq import PaperDCMEngine
+from hdl.params import stick_mapping, stick_scale
 from sim import attitude
+from sim.pysim import simulate, transact
 
 
 #: 3DM-GX1 protocol: rad/s per rate count = GyroGainScale / 32 768 000, GyroGainScale 8500.
@@ -61,3 +67,70 @@ def recorded(architecture):
         stimulus, trace, _ = crosssim.SCENARIO.record(architecture)
         _recorded[architecture] = stimulus, trace
     return _recorded[architecture]
+
+
+def run_engine(dut, corrected, dt):
+    """Feed the updates; return per update the matrix, the angles and the cycles it took."""
+    out = []
+
+    async def testbench(ctx):
+        for rates, d in zip(corrected, dt):
+            o, cycles = await transact(ctx, dut.i, dut.o,
+                                       {"rates": [int(r) for r in rates], "dt": int(d)})
+            matrix = dut.matrix if isinstance(dut, PaperDCMEngine) else dut.register_file
+            out.append(([ctx.get(matrix[k]) for k in range(9)], [o.roll, o.pitch, o.yaw],
+                        cycles, ctx.get(dut.overflow)))
+
+    simulate(dut, testbench)
+    return out
+
+
+def run_engine_verilated(dut, corrected, dt):
+    """:func:`run_engine` on the emitted Verilog in Verilator, the same handshakes on the same
+    cycles (the minimal architecture's matrix read from its register file)."""
+    paper = isinstance(dut, PaperDCMEngine)
+    model = VerilatedModel(dut, probes=() if paper else ("rf",))
+    angles, matrix = dut.o.payload.shape(), dut.matrix.shape() if paper else None
+    sample = dut.i.payload.shape()
+    model.set(dut.o.ready, 1)
+    out = []
+    for rates, d in zip(corrected, dt):
+        model.set(dut.i.valid, 1)
+        model.set(dut.i.payload, sample.const({"rates": [int(r) for r in rates],
+                                               "dt": int(d)}).as_bits())
+        model.run(1 << 62, sampled=[(dut.i.ready, 1)])     # tick().until(i.ready)
+        model.set(dut.i.valid, 0)
+        taken = model.cycle
+        if not model.get(dut.o.valid):
+            model.run(1 << 62, equal=[(dut.o.valid, 1)])
+        cycles = 1 + model.cycle - taken
+        o = angles.from_bits(model.get(dut.o.payload))
+        model.run(model.cycle + 1)
+        words = (list(matrix.from_bits(model.get(dut.matrix))) if paper
+                 else [model.get(("rf", k)) for k in range(9)])
+        out.append((words, [o.roll, o.pitch, o.yaw], cycles, model.get(dut.overflow)))
+    return out
+
+
+# At 50 MHz and at 1 MHz (where 1 ms is 1000 cycles, and the commands carry 7 fraction bits
+# instead of 1): the drift budget's +-12.2 degrees.
+STICKS = {50_000: stick_mapping(50_000_000, stick_scale(300)),
+          1000: stick_mapping(1_000_000, stick_scale(300))}
+
+
+def random_inputs(rng, n, span, scale, throttle=(0, 1)):
+    """``n`` input sets: angles and rates of about ``scale`` of their range, the sticks about
+    ``scale`` of full deflection (up to the valid pulse range, 885-2115 us, at large
+    scales), the throttle stick within ``throttle`` (fractions of its range), and a clear
+    now and then."""
+    m = STICKS[span]
+    inputs = []
+    for k in range(n):
+        d = {name: int(np.clip(rng.normal(0, scale * 2**15), -2**15, 2**15 - 1))
+             for name in ("roll", "pitch", "p", "q", "r")}
+        stick = lambda: int(np.clip(m.centre + rng.normal(0, scale * m.half),
+                                    m.centre - 1.23 * m.half, m.centre + 1.23 * m.half))
+        d["sticks"] = [stick(), stick(), int(m.low + rng.uniform(*throttle) * span), stick()]
+        d["clear"] = int(k % 97 == 0)
+        inputs.append(d)
+    return inputs

@@ -12,6 +12,7 @@ from components import rejection
 from hdl.control import ControlLaw
 from sim.control import ControlModel
 from hdl.params import ControlGains, Gain, StickMapping, stick_mapping, to_gain, stick_scale
+from kit import STICKS, random_inputs
 
 
 GAIN_SETS = {
@@ -25,30 +26,6 @@ GAIN_SETS = {
     "sparse": ControlGains(lead_gain=Gain(1, 0), lead_zero=Gain(5, -3), lead_pole=Gain(0, 0),
                            rate=Gain(0, 0), yaw=Gain(3, -1)),
 }
-
-# At 50 MHz and at 1 MHz (where 1 ms is 1000 cycles, and the commands carry 7 fraction bits
-# instead of 1): the drift budget's +-12.2 degrees.
-STICKS = {50_000: stick_mapping(50_000_000, stick_scale(300)),
-          1000: stick_mapping(1_000_000, stick_scale(300))}
-
-
-def random_inputs(rng, n, span, scale, throttle=(0, 1)):
-    """``n`` input sets: angles and rates of about ``scale`` of their range, the sticks about
-    ``scale`` of full deflection (up to the valid pulse range, 885-2115 us, at large
-    scales), the throttle stick within ``throttle`` (fractions of its range), and a clear
-    now and then."""
-    m = STICKS[span]
-    inputs = []
-    for k in range(n):
-        d = {name: int(np.clip(rng.normal(0, scale * 2**15), -2**15, 2**15 - 1))
-             for name in ("roll", "pitch", "p", "q", "r")}
-        stick = lambda: int(np.clip(m.centre + rng.normal(0, scale * m.half),
-                                    m.centre - 1.23 * m.half, m.centre + 1.23 * m.half))
-        d["sticks"] = [stick(), stick(), int(m.low + rng.uniform(*throttle) * span), stick()]
-        d["clear"] = int(k % 97 == 0)
-        inputs.append(d)
-    return inputs
-
 
 def run_law(dut, inputs):
     out = []

@@ -6,54 +6,13 @@ and cycle count."""
 import pytest
 
 from components import rejection, elaborated
-from sim.pysim import simulate, transact
-from gyrostab.verilated import VerilatedModel
+from sim.pysim import simulate
 from hdl.dcm_seq import PaperDCMEngine, MinimalDCMEngine, ENGINES, dcm_engine, AttitudeCore
 from hdl.params import ARCHITECTURES
 from hdl.formats import FloatFormat, FixedFormat
-from kit import sensor_samples, model_run, RATE_WIDTH, RATE_FRAC, DT_WIDTH, TIME_SCALE
+from kit import (sensor_samples, model_run, run_engine, run_engine_verilated, RATE_WIDTH,
+                 RATE_FRAC, DT_WIDTH, TIME_SCALE)
 from sim import attitude
-
-def run_engine(dut, corrected, dt):
-    """Feed the updates; return per update the matrix, the angles and the cycles it took."""
-    out = []
-
-    async def testbench(ctx):
-        for rates, d in zip(corrected, dt):
-            o, cycles = await transact(ctx, dut.i, dut.o,
-                                       {"rates": [int(r) for r in rates], "dt": int(d)})
-            matrix = dut.matrix if isinstance(dut, PaperDCMEngine) else dut.register_file
-            out.append(([ctx.get(matrix[k]) for k in range(9)], [o.roll, o.pitch, o.yaw],
-                        cycles, ctx.get(dut.overflow)))
-
-    simulate(dut, testbench)
-    return out
-
-def run_engine_verilated(dut, corrected, dt):
-    """:func:`run_engine` on the emitted Verilog in Verilator, the same handshakes on the same
-    cycles (the minimal architecture's matrix read from its register file)."""
-    paper = isinstance(dut, PaperDCMEngine)
-    model = VerilatedModel(dut, probes=() if paper else ("rf",))
-    angles, matrix = dut.o.payload.shape(), dut.matrix.shape() if paper else None
-    sample = dut.i.payload.shape()
-    model.set(dut.o.ready, 1)
-    out = []
-    for rates, d in zip(corrected, dt):
-        model.set(dut.i.valid, 1)
-        model.set(dut.i.payload, sample.const({"rates": [int(r) for r in rates],
-                                               "dt": int(d)}).as_bits())
-        model.run(1 << 62, sampled=[(dut.i.ready, 1)])     # tick().until(i.ready)
-        model.set(dut.i.valid, 0)
-        taken = model.cycle
-        if not model.get(dut.o.valid):
-            model.run(1 << 62, equal=[(dut.o.valid, 1)])
-        cycles = 1 + model.cycle - taken
-        o = angles.from_bits(model.get(dut.o.payload))
-        model.run(model.cycle + 1)
-        words = (list(matrix.from_bits(model.get(dut.matrix))) if paper
-                 else [model.get(("rf", k)) for k in range(9)])
-        out.append((words, [o.roll, o.pitch, o.yaw], cycles, model.get(dut.overflow)))
-    return out
 
 RUNS = [
     ("paper", FloatFormat(6, 18), 1000, 0),
@@ -159,14 +118,16 @@ def test_core_from_the_sensor_interface(architecture, n, spacing):
             ctx.set(dut.i.valid, 1)
             await ctx.tick()
             ctx.set(dut.i.valid, 0)
-            for _ in range(spacing):
-                _, _, valid, roll, pitch, yaw = await ctx.tick().sample(
-                    dut.o.valid, dut.o.payload.roll, dut.o.payload.pitch, dut.o.payload.yaw)
-                if valid:
-                    got.append([roll, pitch, yaw])
+            await ctx.tick().repeat(spacing)
         assert ctx.get(dut.dropped) == 0 and ctx.get(dut.overflow) == 0
 
-    simulate(dut, testbench)
+    async def angles(ctx):
+        # Always ready: every result is valid for one cycle (two in a row would count once).
+        while True:
+            await ctx.posedge(dut.o.valid)
+            got.append([ctx.get(dut.o.payload[axis]) for axis in ("roll", "pitch", "yaw")])
+
+    simulate(dut, testbench, background=[angles])
     assert got == want.tolist()
     assert status[:1 << b] == [(0, (1 << b) - k) for k in range(1 << b)]
     assert status[(1 << b) + 1:] == [(1, 0)] * (n - 1)

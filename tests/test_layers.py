@@ -97,3 +97,13 @@ def test_importing_the_gateware_loads_no_model():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout.strip()
     assert out == "[]"
+
+
+TEST_MODULES = sorted((ROOT / "tests").glob("test_*.py"))
+
+
+@pytest.mark.parametrize("path", TEST_MODULES, ids=lambda p: p.name)
+def test_test_modules_import_no_other_test_module(path):
+    # What tests share lives in the kit (tests/kit.py and its siblings), not in a test module.
+    bad = [name for name in imports(path, "") if name.split(".")[0].startswith("test_")]
+    assert not bad, f"tests/{path.name} imports {', '.join(bad)}"
