@@ -18,6 +18,7 @@ from sim.gains import design
 from sim.gx1 import GX1Emulator
 from sim.quadrotor import Quadrotor, esc_command
 from .crosssim import PulseReader, play, receiver_edges
+from .verilated import Timestamped
 
 
 __all__ = ["top_level_config", "TopLevelRig", "fly_top_level", "check_top_level"]
@@ -32,6 +33,11 @@ def top_level_config(config, clk_freq=800_000):
     return replace(reduced, gains=design(span=reduced.esc_span).gains)
 
 
+#: The bits of :meth:`TopLevelRig.flags` that are strobes: a cycle with one of them high is
+#: observed even when the flags are the cycle before's.
+STROBES = 0b111 << 4
+
+
 class TopLevelRig:
     """Backend 3's world around the top level, whatever simulates the gateware: the vehicle,
     flown by the pulse widths read off the ESC pins (each taking effect at its pulse's end);
@@ -40,9 +46,9 @@ class TopLevelRig:
 
     A simulator runs :attr:`dut` with :attr:`emulator` on its serial pins and
     :attr:`receiver_edges` on its receiver pins for :attr:`cycles` cycles, calls
-    :meth:`observe` for every cycle (in order; it may skip a cycle whose :meth:`flags` are all
-    zero and equal to the cycle before's) before the emulator builds a packet at a later
-    cycle, and :meth:`finish` at the end.
+    :meth:`observe` for every cycle (in order; it may skip a cycle whose :meth:`flags` equal
+    the cycle before's and hold no strobe, :data:`STROBES`) before the emulator builds a
+    packet at a later cycle, and :meth:`finish` at the end.
     """
     def __init__(self, flight, clk_freq=800_000):
         self.clk_freq = clk_freq
@@ -133,20 +139,40 @@ def fly_top_level(flight, clk_freq=800_000):
     ``seconds``, ``config``. :func:`check_top_level` compares it with backend 1."""
     rig = TopLevelRig(flight, clk_freq)
     dut = rig.dut
+    top = Timestamped(dut)
+    flags = rig.flags()
+    stab, link = dut.stabilisation, dut.link
+    # The signals the flags are made of (the status whole: armed is one of its fields).
+    sources = [dut.esc, link.o.valid, stab.core.o.valid, stab.core.o.ready, stab.o.valid,
+               Value.cast(dut.status)]
 
-    async def testbench(ctx):
-        flags = rig.flags()
-        f = 0
-        for cycle in range(rig.cycles):
-            await ctx.tick()
-            before, f = f, ctx.get(flags)
-            rig.observe(cycle, f, before, lambda value: ctx.get(Value.cast(value)))
+    async def run(ctx):
+        await ctx.tick().repeat(rig.cycles)
 
-    sim = Simulator(dut)
+    async def observer(ctx):
+        # Every cycle while a strobe is high, else only where the flags change: a change with
+        # the clock high follows edge edges - 1, one with it low shows after edge edges.
+        def read(value):
+            return ctx.get(Value.cast(value))
+
+        await ctx.tick()
+        cycle, f, before = 0, ctx.get(flags), 0
+        while True:
+            rig.observe(cycle, f, before, read)
+            before = f
+            if f & STROBES:
+                await ctx.tick()
+                cycle, f = cycle + 1, ctx.get(flags)
+            else:
+                *_, f, clk, edges = await ctx.changed(*sources).sample(flags, top.clk, top.edges)
+                cycle = edges - 1 if clk else edges
+
+    sim = Simulator(top)
     sim.add_clock(1e-6)
     rig.emulator.add_to(sim, rx=dut.rx, tx=dut.tx)
     sim.add_process(play(dut.receiver, rig.receiver_edges))
-    sim.add_testbench(testbench)
+    sim.add_testbench(run)
+    sim.add_testbench(observer, background=True)
     start = time.perf_counter()
     sim.run()
     out = rig.finish()
