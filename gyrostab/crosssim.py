@@ -24,7 +24,8 @@ from fractions import Fraction
 
 from amaranth.sim import Simulator
 
-from .verilated import Timestamped, VerilatedModel, merge, pysim_tracer
+from sim.pysim import Timestamped
+from .verilated import VerilatedModel, merge, pysim_tracer
 from .verilog import convert
 from hdl.top import Gyrostab, status_layout
 from hdl.params import Config, RECEIVER_CHANNELS

@@ -18,7 +18,7 @@ from sim.gains import design
 from sim.gx1 import GX1Emulator
 from sim.quadrotor import Quadrotor, esc_command
 from .crosssim import PulseReader, play, receiver_edges
-from .verilated import Timestamped
+from sim.pysim import Timestamped
 
 
 __all__ = ["top_level_config", "TopLevelRig", "fly_top_level", "check_top_level"]

@@ -37,13 +37,13 @@ import subprocess
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 
-from amaranth.hdl import ClockSignal, Elaboratable, Module, Signal, Value, ValueCastable
+from amaranth.hdl import Value, ValueCastable
 from amaranth.lib import wiring
 
 from .verilog import convert_with_names
 
 
-__all__ = ["VerilatedModel", "merge", "value_at", "outputs", "Timestamped", "pysim_tracer",
+__all__ = ["VerilatedModel", "merge", "value_at", "outputs", "pysim_tracer",
            "cache_directory", "CACHE_VARIABLE", "mangle"]
 
 
@@ -793,25 +793,9 @@ def outputs(component):
             if member.flow == wiring.Out}
 
 
-class Timestamped(Elaboratable):
-    """A pysim top level for :func:`pysim_tracer`: ``component`` (as submodule ``dut``), a
-    count of the clock's edges and the clock's level."""
-    def __init__(self, component):
-        self.component = component
-        self.edges = Signal(64)
-        self.clk = Signal()
-
-    def elaborate(self, platform):
-        m = Module()
-        m.submodules.dut = self.component
-        m.d.sync += self.edges.eq(self.edges + 1)
-        m.d.comb += self.clk.eq(ClockSignal())
-        return m
-
-
 def pysim_tracer(sim, top, targets):
-    """Add to the pysim simulation ``sim`` of ``top`` (a :class:`Timestamped`) a process
-    that logs ``targets`` (values of its component) as :meth:`VerilatedModel.trace` does:
+    """Add to the pysim simulation ``sim`` of ``top`` (a :class:`sim.pysim.Timestamped`) a
+    process that logs ``targets`` (values of its component) as :meth:`VerilatedModel.trace` does:
     raw bits after each edge, at the first cycle and where they change. It wakes only when
     they change, not every cycle: a change with the clock high follows edge ``edges - 1``,
     one with it low (an input between edges) shows after edge ``edges``. So inputs a traced

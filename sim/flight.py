@@ -38,7 +38,7 @@ from sim import fastcore
 from sim.control import ControlModel
 from sim.gyronoise import GyroNoise
 from sim.quadrotor import Quadrotor, esc_command
-from sim.pysim import simulate
+from sim.pysim import simulate, Timestamped
 from sim.vehicle import PAPER_CLASS
 
 
@@ -246,9 +246,11 @@ class PysimController:
                     self.cycles += 2
                     reply = None
                     continue
-                while not ctx.get(dut.o.valid):
-                    await ctx.tick()
-                    self.cycles += 1
+                if not ctx.get(dut.o.valid):
+                    # Woken once, by the result (ready is high: it is valid for one cycle).
+                    before = ctx.get(top.edges)
+                    await ctx.posedge(dut.o.valid)
+                    self.cycles += ctx.get(top.edges) - before
                 out = ctx.get(dut.o.payload)
                 attitude = ctx.get(dut.attitude)
                 reply = ([int(m) for m in out.motors],
@@ -256,7 +258,8 @@ class PysimController:
                 await ctx.tick()
                 self.cycles += 1
 
-        simulate(dut, testbench)
+        top = Timestamped(dut)
+        simulate(top, testbench)
         return result["flight"]
 
 

@@ -1,5 +1,7 @@
 """pysim helpers shared by the models, the tools and the tests: one simulation set-up (a
-clock, the testbenches and processes, and a VCD when asked for) and one stream transaction.
+clock, the testbenches and processes, and a VCD when asked for), one stream transaction, and
+a top level that counts the clock's edges (for testbenches that wait for changes, not
+cycles).
 
 A VCD is written for every named run into the folder that ``GYROSTAB_VCD`` names, when it is
 set, so that a failing simulation can be opened in a waveform viewer.
@@ -7,10 +9,11 @@ set, so that a failing simulation can be opened in a waveform viewer.
 
 import os
 
+from amaranth.hdl import ClockSignal, Elaboratable, Module, Signal
 from amaranth.sim import Simulator
 
 
-__all__ = ["simulate", "transact"]
+__all__ = ["simulate", "transact", "Timestamped"]
 
 
 def simulate(dut, *testbenches, processes=(), background=(), period=1e-6, vcd_name=None):
@@ -54,3 +57,20 @@ async def transact(ctx, sink, source, payload):
     result = ctx.get(source.payload)
     await ctx.tick()
     return result, cycles
+
+
+class Timestamped(Elaboratable):
+    """A pysim top level: ``component`` (as submodule ``dut``), ``edges``, the count of the
+    clock's rising edges so far, and ``clk``, the clock's level. A testbench woken by a
+    change reads from them which cycle it is in (:func:`gyrostab.verilated.pysim_tracer`)."""
+    def __init__(self, component):
+        self.component = component
+        self.edges = Signal(64)
+        self.clk = Signal()
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.dut = self.component
+        m.d.sync += self.edges.eq(self.edges + 1)
+        m.d.comb += self.clk.eq(ClockSignal())
+        return m

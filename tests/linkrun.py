@@ -11,7 +11,8 @@ from fractions import Fraction
 from amaranth.sim import Simulator
 
 from gyrostab.cosim import GX1Pins
-from gyrostab.verilated import (VerilatedModel, Timestamped, outputs as output_ports,
+from sim.pysim import Timestamped
+from gyrostab.verilated import (VerilatedModel, outputs as output_ports,
                                 pysim_tracer, value_at)
 from hdl.params import WORDS
 

@@ -11,7 +11,8 @@ from amaranth.lib.wiring import In, Out
 from amaranth.sim import Simulator
 
 from gyrostab.crosssim import play
-from gyrostab.verilated import (VerilatedModel, Timestamped, mangle, merge, value_at,
+from sim.pysim import Timestamped
+from gyrostab.verilated import (VerilatedModel, mangle, merge, value_at,
                                 pysim_tracer)
 from gyrostab.verilog import convert, convert_with_names
 
