@@ -14,6 +14,7 @@ continuous assignments and clocked blocks only and simulates the same everywhere
 """
 
 import os
+import re
 
 from amaranth.back import rtlil
 from amaranth.hdl import Const, Fragment, Value
@@ -25,17 +26,41 @@ from amaranth._toolchain.yosys import find_yosys
 from . import __version__
 
 
-__all__ = ["signature_ports", "convert", "convert_with_names", "rtlil_to_verilog", "header",
-           "emit_verilog"]
+__all__ = ["signature_ports", "convert", "convert_with_names", "portable_sources",
+           "rtlil_to_verilog", "header", "emit_verilog"]
 
 
 #: Attributes that only mean something to Amaranth (as ``strip_internal_attrs`` removes them).
 _INTERNAL_ATTRS = ("generator", "top", "src", "amaranth.hierarchy", "amaranth.decoding")
 
 
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_SITE = os.sep + "site-packages" + os.sep
+_SOURCE_FILE = re.compile(r'(?<=[" |])(/[^":|]+)(?=:)')
+
+
+def _portable(path):
+    # The project's files from its root, installed packages' from site-packages.
+    if path.startswith(_ROOT + os.sep):
+        return os.path.relpath(path, _ROOT)
+    if _SITE in path:
+        return path.split(_SITE, 1)[1]
+    return os.path.basename(path)
+
+
+def portable_sources(text):
+    """The RTLIL ``text`` with the absolute paths of its ``src`` attributes made portable
+    (relative to the project, or to site-packages), so that every checkout emits the same
+    bytes."""
+    return re.sub(r'attribute \\src "[^"]*"',
+                  lambda attr: _SOURCE_FILE.sub(lambda f: _portable(f[1]), attr[0]), text)
+
+
 def rtlil_to_verilog(text, strip_internal_attrs=False):
-    """Verilog for the RTLIL ``text``, its processes lowered (see the module docstring)."""
-    script = [f"read_rtlil <<rtlil\n{text}\nrtlil", "proc -norom", "memory_collect"]
+    """Verilog for the RTLIL ``text``, its processes lowered (see the module docstring) and
+    its source locations portable (:func:`portable_sources`)."""
+    script = [f"read_rtlil <<rtlil\n{portable_sources(text)}\nrtlil", "proc -norom",
+              "memory_collect"]
     if strip_internal_attrs:
         removes = " ".join(f"-remove {a}" for a in _INTERNAL_ATTRS)
         script += [f"attrmap {removes}", f"attrmap -modattr {removes}"]

@@ -5,14 +5,17 @@ Icarus Verilog, whose event-driven semantics the emitted Verilog must meet too
 (gyrostab/verilog.py), but for the longest runs (the iterative adder's 20 000 operations, the
 DCM's 600 updates), which go through Verilator and their first tenth through Icarus."""
 
+import pathlib
+import shutil
 import subprocess
+import sys
 from fractions import Fraction
 
 import numpy as np
 import pytest
 
 from gyrostab.blocks import BLOCKS
-from gyrostab.verilog import convert, emit_verilog
+from gyrostab.verilog import convert, emit_verilog, portable_sources
 from hdl.fpmath import (FloatFormat, FixedFormat, ParallelFloatAdd, IterativeFloatAdd, FloatMul,
                         ParallelFixedToFloat, ParallelFloatToFixed)
 from hdl.uart_gx1 import GX1Link
@@ -26,6 +29,7 @@ from kit import (sensor_samples, model_run, run_engine_verilated, STICKS, random
                  RATE_WIDTH, RATE_FRAC, DT_WIDTH, TIME_SCALE)
 
 
+ROOT = pathlib.Path(__file__).resolve().parent.parent
 IVERILOG = "iverilog"
 needs_iverilog = pytest.mark.usefixtures("icarus")
 
@@ -48,6 +52,30 @@ def test_every_block_converts_with_header(emitted):
         for key, value in block.params.items():
             assert f"{key}={value}" in text.splitlines()[2]
         assert f"module {block.name}(" in text
+
+
+def test_source_locations_are_portable():
+    text = ('attribute \\src "/home/a/gyrostab/hdl/uart.py:82|/opt/venv/lib/python3.11/'
+            'site-packages/amaranth/lib/stream.py:50.3-50.9"\n')
+    assert portable_sources(text.replace("/home/a/gyrostab", str(ROOT))) == (
+        'attribute \\src "hdl/uart.py:82|amaranth/lib/stream.py:50.3-50.9"\n')
+
+
+def test_the_verilog_is_the_same_from_every_checkout(tmp_path):
+    """The same block, emitted from two copies of the project: byte for byte the same."""
+    code = ("from gyrostab.blocks import block_by_name; from gyrostab.verilog import "
+            "emit_verilog; emit_verilog('out', [block_by_name('gx1_link')])")
+    texts = []
+    for copy in ("one", "two/deeper"):
+        root = tmp_path / copy
+        for package in ("hdl", "sim", "gyrostab"):
+            shutil.copytree(ROOT / package, root / package,
+                            ignore=shutil.ignore_patterns("__pycache__"))
+        subprocess.run([sys.executable, "-c", code], cwd=root, check=True,
+                       env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"})
+        texts.append((root / "out" / "gx1_link.v").read_text())
+    assert texts[0] == texts[1]
+    assert str(tmp_path) not in texts[0] and 'src = "hdl/uart_gx1.py:' in texts[0]
 
 
 @needs_iverilog
