@@ -33,6 +33,9 @@ __all__ = [
     "ALPHA_BITS", "STATE_BITS", "MOTORS", "Gain", "ControlGains", "command_frac_bits",
     "to_gain", "StickMapping", "STICK_CENTRE", "STICK_HALF", "THROTTLE_ZERO", "stick_mapping",
     "DEFAULT_GAINS",
+    # telemetry
+    "MAVLINK_STX", "MAVLINK_HEADER_LEN", "MAVLINK_CHECKSUM_LEN", "MavlinkMessage",
+    "TELEMETRY_MESSAGES", "TELEMETRY_LOAD", "DROP_RATE_WINDOW", "telemetry_budget",
     # the system
     "ARCHITECTURES", "RECEIVER_CHANNELS", "Config",
 ]
@@ -422,6 +425,96 @@ DEFAULT_GAINS = ControlGains(lead_gain=Gain(33, -3), lead_zero=Gain(50, -9),
                              lead_pole=Gain(47, -9), rate=Gain(39, -5), yaw=Gain(42, -3))
 
 
+# --- Telemetry (MAVLink v2; message_definitions/v1.0/common.xml of mavlink/mavlink) ------------
+
+#: MAVLink 2 serialization ("Packet Serialization", mavlink.io): the frame's first byte, then
+#: len, incompat_flags, compat_flags, seq, sysid, compid and a 24-bit msgid (10 header bytes in
+#: all), the payload and a 2-byte checksum; no signature.
+MAVLINK_STX = 0xFD
+MAVLINK_HEADER_LEN = 10
+MAVLINK_CHECKSUM_LEN = 2
+
+
+@dataclass(frozen=True)
+class MavlinkMessage:
+    """A MAVLink message the downlink sends: its ``name`` and ``msgid``, ``crc_extra`` (the
+    seed folded into the checksum, from the message's definition), ``payload_len`` (the
+    base fields the downlink fills, before v2's truncation of trailing zeros; extension
+    fields are not sent) and its ``rate`` field of :class:`Config` (``None``: the sensor's
+    data sets, decimated)."""
+    name: str
+    msgid: int
+    crc_extra: int
+    payload_len: int
+    rate: str
+
+    @property
+    def frame_len(self):
+        """The longest frame in bytes: header, full payload, checksum."""
+        return MAVLINK_HEADER_LEN + self.payload_len + MAVLINK_CHECKSUM_LEN
+
+
+#: The downlink's messages, in the scheduler's priority order (a higher one goes first when
+#: several are due). Ids from common.xml; CRC_EXTRA as its generator computes it (checked
+#: against pymavlink's tables in tests/test_telemetry.py); payload lengths are the base
+#: fields' in v2 order (largest types first):
+TELEMETRY_MESSAGES = (
+    # common.xml, ATTITUDE (id 30): time_boot_ms u32, roll, pitch, yaw, rollspeed, pitchspeed,
+    # yawspeed float: 28 bytes.
+    MavlinkMessage("ATTITUDE", 30, 39, 28, "telemetry_attitude_rate"),
+    # common.xml, RAW_IMU (id 27): time_usec u64, x/y/zacc, x/y/zgyro, x/y/zmag i16: 26 bytes
+    # (extensions id, temperature not sent).
+    MavlinkMessage("RAW_IMU", 27, 144, 26, None),
+    # common.xml, HEARTBEAT (id 0): custom_mode u32, type, autopilot, base_mode,
+    # system_status, mavlink_version u8: 9 bytes.
+    MavlinkMessage("HEARTBEAT", 0, 50, 9, "telemetry_heartbeat_rate"),
+    # common.xml, SYS_STATUS (id 1): sensors present, enabled, health u32, load,
+    # voltage_battery u16, current_battery i16, drop_rate_comm, errors_comm,
+    # errors_count1-4 u16, battery_remaining i8: 31 bytes (the *_extended extensions not
+    # sent).
+    MavlinkMessage("SYS_STATUS", 1, 124, 31, "telemetry_sys_status_rate"),
+    # common.xml, RC_CHANNELS (id 65): time_boot_ms u32, chan1_raw-chan18_raw u16,
+    # chancount, rssi u8: 42 bytes.
+    MavlinkMessage("RC_CHANNELS", 65, 118, 42, "telemetry_rc_rate"),
+    # common.xml, SERVO_OUTPUT_RAW (id 36): time_usec u32, servo1_raw-servo8_raw u16,
+    # port u8: 21 bytes (extensions servo9-16 not sent).
+    MavlinkMessage("SERVO_OUTPUT_RAW", 36, 222, 21, "telemetry_servo_rate"),
+)
+
+#: The share of the telemetry link's capacity the schedule may fill at its longest frames:
+#: the rest absorbs the frames that fall due together and the gaps between frames.
+TELEMETRY_LOAD = Fraction(4, 5)
+#: SYS_STATUS's drop_rate_comm: the GX1 packet candidates rejected (checksum or framing) out
+#: of the last window of this many candidates, so that c% = rejected x 16 with no division.
+DROP_RATE_WINDOW = 625
+
+
+def telemetry_budget(config):
+    """The telemetry schedule of ``config`` against its link: ``(rows, bytes per second,
+    capacity in bytes per second)``, ``rows`` as ``(name, frame bytes, Hz)``; the RAW_IMU
+    rate is the sensor's divided by ``config.raw_imu_decimation``."""
+    rows = []
+    for msg in TELEMETRY_MESSAGES:
+        rate = (Fraction(config.sample_rate) / config.raw_imu_decimation if msg.rate is None
+                else Fraction(getattr(config, msg.rate)))
+        rows.append((msg.name, msg.frame_len, rate))
+    load = sum(n * r for _, n, r in rows)
+    return rows, load, Fraction(config.telemetry_baud, 10)    # 8N1: ten bits a byte
+
+
+def _smallest_decimation(config):
+    """The smallest RAW_IMU decimation that keeps the schedule within the load limit (1:
+    every data set), or ``None`` if even the other messages alone exceed it."""
+    capacity = Fraction(config.telemetry_baud, 10) * TELEMETRY_LOAD
+    fixed = sum(m.frame_len * Fraction(getattr(config, m.rate))
+                for m in TELEMETRY_MESSAGES if m.rate is not None)
+    raw = next(m for m in TELEMETRY_MESSAGES if m.rate is None)
+    room = capacity - fixed
+    if room <= 0:
+        return None
+    return max(1, math.ceil(raw.frame_len * Fraction(config.sample_rate) / room))
+
+
 # --- The system ------------------------------------------------------------------------------
 
 #: The DCM engine's architectures: the paper's (three multipliers, a parallel adder) and the
@@ -465,6 +558,14 @@ class Config:
     switch_on : s, the arming switch's threshold
     esc_period, esc_min, esc_span : s, the ESC pulses' period (50 Hz), their width for a zero
         command and the range above it ("a pulse between 1 and 2 ms")
+    telemetry : the MAVLink v2 downlink (:mod:`hdl.telemetry`) on its own TX pin
+    telemetry_baud : its 8N1 rate (57600, the common telemetry radios')
+    system_id : its MAVLink system id (component id 1, MAV_COMP_ID_AUTOPILOT1)
+    telemetry_heartbeat_rate, telemetry_attitude_rate, telemetry_sys_status_rate,
+    telemetry_rc_rate, telemetry_servo_rate : Hz of HEARTBEAT, ATTITUDE, SYS_STATUS,
+        RC_CHANNELS, SERVO_OUTPUT_RAW; each a whole number of milliseconds apart
+    raw_imu_decimation : RAW_IMU goes with every n-th sensor data set (``None``: the smallest
+        n the link carries; 1 is the sensor's data rate)
     """
     clk_freq: int = 50_000_000
     baud: int = 115200
@@ -492,6 +593,15 @@ class Config:
     esc_period: Fraction = Fraction(1, 50)
     esc_min: Fraction = Fraction(1, 1000)
     esc_span_width: Fraction = Fraction(1, 1000)
+    telemetry: bool = True
+    telemetry_baud: int = 57600
+    system_id: int = 1
+    telemetry_heartbeat_rate: int = 1
+    telemetry_attitude_rate: int = 50
+    telemetry_sys_status_rate: int = 1
+    telemetry_rc_rate: int = 10
+    telemetry_servo_rate: int = 10
+    raw_imu_decimation: int = None
 
     def __post_init__(self):
         check_clk_freq(self.clk_freq)
@@ -526,6 +636,54 @@ class Config:
             raise ValueError(f"baud {self.baud} cannot carry {float(self.sample_rate):g} Hz: "
                              f"{PACKET_LEN}-byte packets need {float(needed):.0f} baud")
         bias_bits(self.init_period, self.sample_rate)
+        self._check_telemetry()
+
+    def _check_telemetry(self):
+        if not isinstance(self.telemetry, bool):
+            raise TypeError(f"telemetry must be True or False, not {self.telemetry!r}")
+        if not self.telemetry:
+            if self.raw_imu_decimation is None:
+                object.__setattr__(self, "raw_imu_decimation", 1)
+            return
+        check_int("system_id", self.system_id, 1, 255)
+        if not isinstance(self.telemetry_baud, int) or isinstance(self.telemetry_baud, bool):
+            raise TypeError(f"telemetry_baud must be an integer number of baud, not "
+                            f"{self.telemetry_baud!r}")
+        try:
+            baud_divisor(self.clk_freq, self.telemetry_baud)
+        except ValueError as error:
+            raise ValueError(f"telemetry_baud: {error}") from None
+        if self.clk_freq % 1000:
+            raise ValueError(f"clk_freq must be a whole number of kHz for the telemetry's "
+                             f"millisecond clock, not {self.clk_freq} Hz")
+        for msg in TELEMETRY_MESSAGES:
+            if msg.rate is None:
+                continue
+            rate = getattr(self, msg.rate)
+            if not isinstance(rate, int) or isinstance(rate, bool):
+                raise TypeError(f"{msg.rate} must be an integer number of hertz, not {rate!r}")
+            if not 1 <= rate <= 1000 or 1000 % rate:
+                raise ValueError(f"{msg.rate} must be a number of hertz that divides 1000 "
+                                 f"(a whole number of milliseconds apart), not {rate}")
+        if self.raw_imu_decimation is None:
+            smallest = _smallest_decimation(self)
+            object.__setattr__(self, "raw_imu_decimation", smallest or 1)
+        else:
+            check_int("raw_imu_decimation", self.raw_imu_decimation, 1, 1 << 16)
+            smallest = self.raw_imu_decimation
+        rows, load, capacity = telemetry_budget(self)
+        if smallest is None or load > capacity * TELEMETRY_LOAD:
+            budget = " + ".join(f"{name} {n} B x {float(r):.4g} Hz" for name, n, r in rows)
+            raise ValueError(f"telemetry_baud {self.telemetry_baud} cannot carry the telemetry "
+                             f"schedule: {budget} = {float(load):.0f} B/s, more than "
+                             f"{float(100 * TELEMETRY_LOAD):g} % of {float(capacity):.0f} B/s")
+
+    @property
+    def telemetry_us(self):
+        """The cycles-to-microseconds ratio ``1e6 / clk_freq`` as ``(p, q)``, in lowest
+        terms: the telemetry's widths in microseconds are ``round(cycles * p / q)``."""
+        ratio = Fraction(10**6, self.clk_freq)
+        return ratio.numerator, ratio.denominator
 
     @property
     def bias_bits(self):

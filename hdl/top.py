@@ -5,6 +5,7 @@ Fig. 5): the GX1 link, the attitude core, the control law and the I/O, on one co
                                                                            v
     receiver pins -> ReceiverCapture -> sticks ------------------------> ControlLaw -> PWM -> esc
                                '-> Arming (init, sensor, receiver) -> mode, clear -'
+    state, counters, raw GX1 words -> Telemetry (MAVLink v2) -> telemetry pin
 
 One control update runs per sensor data set: when the core's angles come out, the angles, the
 same data set's corrected rates (rounded to the control law's Q3.12) and the sticks are taken
@@ -15,7 +16,9 @@ the snapshot between them are :class:`StabilisationCore`, which the closed-loop 
 also runs alone.
 
 :class:`hdl.params.Config` holds every generator parameter in one place, with the paper's
-defaults, and checks that they fit together. The board (LEDs, seven-segment display, pins) is
+defaults, and checks that they fit together. With ``Config.telemetry`` (the default) the
+MAVLink downlink of :mod:`hdl.telemetry` reads the state on its own pin; it only reads, so the
+control path is the same cycle for cycle with it or without it. The board (LEDs, seven-segment display, pins) is
 ``boards/spartan3_starter.py``'s business.
 """
 
@@ -30,6 +33,7 @@ from .control import (ControlLaw, RATE_BITS, STICK_BITS, control_input_layout,
 from .dcm_seq import AttitudeCore
 from .params import Config, RECEIVER_CHANNELS
 from .pwm import PWMOutputs, ReceiverCapture
+from .telemetry import Telemetry
 from .uart_gx1 import GX1Link
 
 
@@ -64,6 +68,9 @@ class StabilisationCore(wiring.Component):
     clear : ``In(1)``, zero the control law's lead states at the next update (not armed)
     o : ``Out(stream.Signature(control_output_layout(span)))``, the motor commands
     attitude : ``Out(euler_layout)``, the angles of the last update handed on
+    rates : ``Out(ArrayLayout(signed(RATE_BITS), 3))``, its rates (Q3.12), as the control law
+        took them
+    updated : ``Out(1)``, a strobe as ``attitude`` and ``rates`` take a new update
     init_done, remaining, overflow : the attitude core's
     """
     def __init__(self, config):
@@ -81,6 +88,8 @@ class StabilisationCore(wiring.Component):
             "clear": In(1),
             "o": Out(stream.Signature(control_output_layout(span))),
             "attitude": Out(self._core.o.payload.shape()),
+            "rates": Out(data.ArrayLayout(signed(RATE_BITS), 3)),
+            "updated": Out(1),
             "init_done": Out(1),
             "remaining": Out(self._core.remaining.shape()),
             "overflow": Out(1),
@@ -115,7 +124,9 @@ class StabilisationCore(wiring.Component):
         snapshot = Signal(control_input_layout())
         pending = Signal()
         m.d.comb += [control.i.payload.eq(snapshot), control.i.valid.eq(pending),
-                     core.o.ready.eq(~pending)]
+                     core.o.ready.eq(~pending), self.updated.eq(core.o.valid & ~pending),
+                     self.rates[0].eq(snapshot.p), self.rates[1].eq(snapshot.q),
+                     self.rates[2].eq(snapshot.r)]
         with m.If(core.o.valid & ~pending):
             euler = core.o.payload
             m.d.sync += [
@@ -139,6 +150,8 @@ class Gyrostab(wiring.Component):
     receiver : ``In(5)``, the receiver's pins (:data:`RECEIVER_CHANNELS`)
     esc : ``Out(4)``, front, right, back, left
     status : ``Out(status_layout())``
+    telemetry : ``Out(1)``, the MAVLink downlink's serial line (idle high; constantly high
+        without ``Config.telemetry``)
     """
     def __init__(self, config=Config()):
         if not isinstance(config, Config):
@@ -157,12 +170,14 @@ class Gyrostab(wiring.Component):
         width_bits = self._receiver.width.shape().elem_shape.width
         self._arming = Arming(c.clk_freq, width_bits=width_bits, sensor_grace=c.sensor_grace,
                               throttle_low=c.throttle_low, switch_on=c.switch_on)
+        self._telemetry = Telemetry(c) if c.telemetry else None
         super().__init__({
             "rx": In(1, init=1),
             "tx": Out(1, init=1),
             "receiver": In(len(RECEIVER_CHANNELS)),
             "esc": Out(4),
             "status": Out(status_layout()),
+            "telemetry": Out(1, init=1),
         })
 
     @property
@@ -193,6 +208,11 @@ class Gyrostab(wiring.Component):
     def stabilisation(self):
         """The :class:`StabilisationCore` (for simulating it alone)."""
         return self._stabilisation
+
+    @property
+    def telemetry_block(self):
+        """The :class:`hdl.telemetry.Telemetry`, or ``None`` without ``Config.telemetry``."""
+        return self._telemetry
 
     def elaborate(self, platform):
         m = Module()
@@ -241,4 +261,23 @@ class Gyrostab(wiring.Component):
             s.framing_errors.eq(link.framing_errors), s.timeouts.eq(link.timeouts),
             s.overflow.eq(stab.overflow),
         ]
+
+        if self._telemetry is not None:
+            m.submodules.telemetry = telem = self._telemetry
+            t = telem.state
+            m.d.comb += [
+                self.telemetry.eq(telem.tx),
+                t.roll.eq(stab.attitude.roll), t.pitch.eq(stab.attitude.pitch),
+                t.yaw.eq(stab.attitude.yaw), t.rates.eq(stab.rates),
+                t.state.eq(arming.state), t.initialising.eq(~stab.init_done),
+                t.sensor_ok.eq(arming.sensor_ok), t.receiver_ok.eq(receiver.healthy),
+                *[t.sticks[k].eq(receiver.width[k]) for k in range(len(RECEIVER_CHANNELS))],
+                *[t.esc[k].eq(pwm.widths[k]) for k in range(4)],
+                t.counters[0].eq(link.checksum_errors), t.counters[1].eq(link.framing_errors),
+                t.counters[2].eq(link.timeouts), t.counters[3].eq(link.overruns),
+                telem.attitude_new.eq(stab.updated), telem.sticks_new.eq(receiver.fresh.any()),
+                # The widths change in the cycle after the boundary.
+                telem.esc_new.eq(pwm.boundary), telem.good.eq(link.o.valid),
+                telem.raw.valid.eq(link.raw.valid), telem.raw.payload.eq(link.raw.payload),
+            ]
         return m
