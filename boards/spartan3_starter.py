@@ -26,6 +26,9 @@ Where the system's signals go:
 - the GX1 on the RS-232 port;
 - the receiver's five channels on B1 pins 4-8 (roll, pitch, throttle, yaw, arm);
 - the four ESCs on B1 pins 9-12 (front, right, back, left);
+- the telemetry's TX (MAVLink v2, 3.3 V LVCMOS, 57600 baud 8N1 by default) on A2 pin 4
+  (ball E6), on the connector both sources agree on: a 3.3 V telemetry radio's RX, or a
+  3.3 V USB serial adapter's, connects there directly (ground on pin 1);
 - LEDs: LD0 sensor OK, LD1 initialising, LD2 armed, LD3 failsafe, LD4 receiver OK,
   LD5 float overflow, LD6 control saturation;
 - button BTN3 resets.
@@ -66,6 +69,8 @@ CONFIGURATION_PINS = ("B3", "R14", "N9", "T15", "M11")
 #: The receiver's channels and the ESCs on connector B1 (pin numbers).
 RECEIVER_PINS = (4, 5, 6, 7, 8)
 ESC_PINS = (9, 10, 11, 12)
+#: The telemetry's TX on connector A2 (pin number): A2 rests on both sources, B1 on one.
+TELEMETRY_PIN = 4
 
 
 class Spartan3StarterPlatform(XilinxPlatform):
@@ -92,6 +97,7 @@ class Spartan3StarterPlatform(XilinxPlatform):
                                      conn=("b", 1)), _LVCMOS33),
         Resource("esc", 0, Pins(" ".join(str(p) for p in ESC_PINS), dir="o",
                                 conn=("b", 1)), _LVCMOS33),
+        Resource("telemetry", 0, Pins(str(TELEMETRY_PIN), dir="o", conn=("a", 2)), _LVCMOS33),
     ]
     connectors = [Connector("a", 2, _A2), Connector("b", 1, _B1)]
 
@@ -127,7 +133,8 @@ class BoardTop(wiring.Component):
         m = Module()
         m.submodules.system = system = self._system
         buffers = {name: platform.request(name, 0, dir="-")
-                   for name in ("uart", "led", "switch", "display_7seg", "receiver", "esc")}
+                   for name in ("uart", "led", "switch", "display_7seg", "receiver", "esc",
+                                "telemetry")}
         uart = buffers["uart"]
         m.submodules.tx = tx = io.Buffer("o", uart.tx)
         m.submodules.rx = rx = io.Buffer("i", uart.rx)
@@ -135,6 +142,7 @@ class BoardTop(wiring.Component):
         m.submodules.switch = switch = io.Buffer("i", buffers["switch"])
         m.submodules.receiver = receiver = io.Buffer("i", buffers["receiver"])
         m.submodules.esc = esc = io.Buffer("o", buffers["esc"])
+        m.submodules.telemetry = telemetry = io.Buffer("o", buffers["telemetry"])
         display = buffers["display_7seg"]
         m.submodules.segments = segments = io.Buffer("o", display.segments)
         m.submodules.dp = dp = io.Buffer("o", display.dp)
@@ -144,6 +152,7 @@ class BoardTop(wiring.Component):
         m.d.comb += [
             system.rx.eq(rx.i), tx.o.eq(system.tx),
             system.receiver.eq(receiver.i), esc.o.eq(system.esc),
+            telemetry.o.eq(system.telemetry),
             led.o.eq(Cat(s.sensor_ok, s.initialising, s.armed, s.failsafe, s.receiver_ok,
                          s.overflow, s.saturated)),
         ]

@@ -32,6 +32,11 @@ ESC back                ``22+``      GP22   B15     26
 ESC left                ``23-``      GN23   C17     27
 ======================  ===========  =====  ======  ===========================
 
+The telemetry's TX (MAVLink v2, 57600 baud 8N1 by default) goes to the on-board FTDI's
+RXD, amaranth-boards' ``uart`` 0 ``tx`` (ball L4, "FPGA transmits to FTDI" in the board's
+.lpf): the USB port that programs the board is then also a serial port a PC reads the
+downlink from (``gyrostab telemetry /dev/ttyUSB0``), with no radio.
+
 LEDs (amaranth-boards ``led`` 0-7): LED0 sensor OK, LED1 initialising, LED2 armed, LED3
 failsafe, LED4 receiver OK, LED5 float overflow, LED6 control saturation, LED7 the PLL's lock.
 The button ``button_fire`` 0 (FIRE1, R1, active high) resets the system through a reset
@@ -237,12 +242,15 @@ class BoardTop(wiring.Component):
         m.submodules.receiver = receiver = io.Buffer(
             "i", platform.request("receiver", 0, dir="-"))
         m.submodules.esc = esc = io.Buffer("o", platform.request("esc", 0, dir="-"))
+        m.submodules.telemetry = telemetry = io.Buffer(
+            "o", platform.request("uart", 0, dir="-").tx)
         led = _leds(m, platform)
 
         s = system.status
         m.d.comb += [
             system.rx.eq(rx.i), tx.o.eq(system.tx),
             system.receiver.eq(receiver.i), esc.o.eq(system.esc),
+            telemetry.o.eq(system.telemetry),
             led.o.eq(Cat(s.sensor_ok, s.initialising, s.armed, s.failsafe, s.receiver_ok,
                          s.overflow, s.saturated, locked)),
         ]

@@ -102,6 +102,7 @@ def fly_top_level_verilated(flight, clk_freq=800_000):
     model = VerilatedModel(dut, name="gyrostab", probes=probes)
     model.schedule(dut.receiver, rig.receiver_edges)
     esc, status = model.trace(dut.esc), model.trace(dut.status)
+    line = model.trace(dut.telemetry)
     logs = {id(v): model.trace(v) for v in probes}
     armed = status_layout()["armed"].offset
     done = 0
@@ -135,6 +136,10 @@ def fly_top_level_verilated(flight, clk_freq=800_000):
     pins.run(rig.cycles)
     observe(rig.cycles)
     out = rig.finish()
+    out["telemetry"] = [(0, 1)]
+    for cycle, level in line:
+        if level != out["telemetry"][-1][1]:
+            out["telemetry"].append((cycle, level))
     out["seconds"] = time.perf_counter() - start
     return out
 

@@ -115,9 +115,9 @@ class PulseReader:
 
 @dataclass
 class Trace:
-    """The output pins: ``changes`` lists ``(cycle, esc, tx, status)`` (``status`` as the
-    integer of :func:`hdl.top.status_layout`) at cycle 0 and at every cycle where one of them
-    differs from the cycle before."""
+    """The output pins: ``changes`` lists ``(cycle, esc, tx, status, telemetry)`` (``status``
+    as the integer of :func:`hdl.top.status_layout`, ``telemetry`` the MAVLink downlink's pin)
+    at cycle 0 and at every cycle where one of them differs from the cycle before."""
     cycles: int
     changes: list
 
@@ -125,22 +125,30 @@ class Trace:
     def from_model(cls, model, dut, cycles):
         """Run ``model`` (a :class:`gyrostab.verilated.VerilatedModel` of the system
         ``dut``) to cycle ``cycles``; its trace."""
-        logs = [model.trace(port) for port in (dut.esc, dut.tx, dut.status)]
+        logs = [model.trace(port) for port in (dut.esc, dut.tx, dut.status, dut.telemetry)]
         model.run(cycles)
         return cls(cycles, merge(*logs))
 
     def esc_pulses(self):
         """Each ESC output's complete pulses, as ``(first cycle high, cycles high)``."""
         pulses, reader = [[] for _ in range(4)], PulseReader(4)
-        for cycle, esc, _, _ in self.changes:
+        for cycle, esc, *_ in self.changes:
             for k, start, width, _ in reader.sample(cycle, esc):
                 pulses[k].append((start, width))
         return pulses
 
+    def telemetry_edges(self):
+        """The telemetry pin's ``(cycle, level)`` changes, from cycle 0."""
+        edges = [(0, 1)]
+        for cycle, *_, level in self.changes:
+            if level != edges[-1][1]:
+                edges.append((cycle, level))
+        return edges
+
     def status(self, cycle=None):
         """The status at ``cycle`` (the last one by default), as a dict of its fields."""
         cycle = self.cycles - 1 if cycle is None else cycle
-        value = [s for c, _, _, s in self.changes if c <= cycle][-1]
+        value = [s for c, _, _, s, _ in self.changes if c <= cycle][-1]
         fields, layout = {}, status_layout()
         for name, member in layout:
             raw = value >> member.offset & ((1 << member.width) - 1)
@@ -176,11 +184,12 @@ def receiver_edges(clk_freq, sticks, cycles):
 
 
 def _outputs(dut):
-    return Cat(dut.esc, dut.tx, dut.status.as_value())
+    return Cat(dut.esc, dut.tx, dut.status.as_value(), dut.telemetry)
 
 
 def _split(value):
-    return value & 0xf, value >> 4 & 1, value >> 5
+    size = status_layout().size
+    return value & 0xf, value >> 4 & 1, value >> 5 & ((1 << size) - 1), value >> 5 + size
 
 
 def _pysim(dut, cycles, drive):
@@ -330,11 +339,11 @@ def run_icarus(config, stimulus, workdir):
     source = _write_verilog(config, workdir)
     write_events(stimulus.events, workdir)
     declarations = (f"  reg rst = 0, rx = 1;\n  reg [{rw}-1:0] receiver = 0;\n  wire tx;\n"
-                    f"  wire [3:0] esc;\n  wire [{sw}-1:0] status;")
+                    f"  wire [3:0] esc;\n  wire [{sw}-1:0] status;\n  wire telemetry;")
     instance = ("  gyrostab dut(.clk(clk), .rst(rst), .rx(rx), .tx(tx), .receiver(receiver),"
-                " .esc(esc), .status(status));")
+                " .esc(esc), .status(status), .telemetry(telemetry));")
     with open(os.path.join(workdir, "tb.v"), "w") as f:
-        f.write(icarus_testbench(declarations, instance, "status, tx, esc", sw + 5,
+        f.write(icarus_testbench(declarations, instance, "telemetry, status, tx, esc", sw + 6,
                                  stimulus.cycles))
     start = time.perf_counter()
     _run(["iverilog", "-g2005", "-o", "sim", "tb.v", os.path.basename(source)], workdir)
@@ -371,7 +380,9 @@ def _run(command, workdir):
 class Scenario:
     """A short flight for the cross-simulation, at a reduced clock (200 kHz, 9600 baud, 40
     data sets per second, 5 ms ticks, a 0.1 s initialisation, a 50 ms receiver timeout: every
-    duration a whole number of cycles): still for the bias initialisation, then rolling
+    duration a whole number of cycles; the telemetry at 9600 baud too, HEARTBEAT at 10 Hz,
+    ATTITUDE at 5 Hz, RC_CHANNELS and SERVO_OUTPUT_RAW at 2 Hz, so that its frames show
+    each state within the run): still for the bias initialisation, then rolling
     right and pitching down; centred sticks, armed at 0.2 s, half throttle from 0.26 s, the
     receiver lost at ``loss``; one packet in five corrupted (bit flips, garbage, framing)."""
     seconds: float = 0.55
@@ -382,7 +393,9 @@ class Scenario:
     def config(self, architecture="paper"):
         return Config(clk_freq=200_000, baud=9600, sample_rate=40,
                       tick_period=Fraction(1, 200), init_period=Fraction(1, 10),
-                      architecture=architecture, receiver_timeout=Fraction(1, 20))
+                      architecture=architecture, receiver_timeout=Fraction(1, 20),
+                      telemetry_baud=9600, telemetry_heartbeat_rate=10,
+                      telemetry_attitude_rate=5, telemetry_rc_rate=2, telemetry_servo_rate=2)
 
     @staticmethod
     def rates(t):

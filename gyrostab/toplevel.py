@@ -12,15 +12,18 @@ from fractions import Fraction
 from amaranth.hdl import Cat, Value
 from amaranth.sim import Simulator
 
+from hdl.params import baud_divisor
 from hdl.top import Gyrostab
 from sim.flight import ModelController
+from sim.telemetry import split_frames, uart_bytes
 from sim.gains import design
 from sim.gx1 import GX1Emulator
 from sim.quadrotor import Quadrotor, esc_command
 from .crosssim import PulseReader, play, receiver_edges
 
 
-__all__ = ["top_level_config", "TopLevelRig", "fly_top_level", "check_top_level"]
+__all__ = ["top_level_config", "TopLevelRig", "fly_top_level", "check_top_level",
+           "telemetry_frames"]
 
 
 def top_level_config(config, clk_freq=800_000):
@@ -54,7 +57,7 @@ class TopLevelRig:
         self._escs, self._events = [0.0] * 4, []  # the ESC commands, and their changes to come
         self._pulses = PulseReader(4)
         self.out = {"pulses": [], "datasets": [], "snapshots": [], "commands": [], "true": [],
-                    "cycles": self.cycles, "config": c}
+                    "telemetry": [(0, 1)], "cycles": self.cycles, "config": c}
         self.emulator = GX1Emulator(clk_freq, c.baud, rate_source=self._rates,
                                     period=1 / Fraction(c.sample_rate),
                                     tick_period=c.tick_period)
@@ -129,18 +132,22 @@ def fly_top_level(flight, clk_freq=800_000):
     before)]``, ``datasets``
     (the link's rates and dt, in order), ``snapshots`` (the StabilisationCore's sticks and
     clear as it took each update), ``commands`` (``(cycle, motors)`` as each update's
-    commands came out), ``true`` (the vehicle's attitude at each packet), ``cycles``,
+    commands came out), ``true`` (the vehicle's attitude at each packet), ``telemetry`` (the
+    telemetry pin's ``(cycle, level)`` changes; :func:`telemetry_frames`), ``cycles``,
     ``seconds``, ``config``. :func:`check_top_level` compares it with backend 1."""
     rig = TopLevelRig(flight, clk_freq)
     dut = rig.dut
 
     async def testbench(ctx):
         flags = rig.flags()
-        f = 0
+        f, line = 0, rig.out["telemetry"]
         for cycle in range(rig.cycles):
             await ctx.tick()
             before, f = f, ctx.get(flags)
             rig.observe(cycle, f, before, lambda value: ctx.get(Value.cast(value)))
+            level = ctx.get(dut.telemetry)
+            if level != line[-1][1]:
+                line.append((cycle, level))
 
     sim = Simulator(dut)
     sim.add_clock(1e-6)
@@ -189,3 +196,15 @@ def check_top_level(run):
             f"{earlier[-1][motor] if earlier else None}")
         pulses += 1
     return len(checked), pulses
+
+
+def telemetry_frames(run):
+    """The MAVLink frames on a backend 3 run's telemetry pin, as ``(microseconds, frame)``
+    at the end of each frame's last stop bit, for :func:`sim.telemetry.write_tlog`; a frame
+    the run cut off is left out."""
+    c = run["config"]
+    divisor = baud_divisor(c.clk_freq, c.telemetry_baud)
+    received = uart_bytes(run["telemetry"], divisor, run["cycles"])
+    data = bytes(b for _, b in received)
+    return [(received[k + len(f) - 1][0] * 10**6 // c.clk_freq, f)
+            for k, f in split_frames(data)]

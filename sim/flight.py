@@ -272,6 +272,8 @@ class Flight:
     pilot : :class:`Pilot`
     sensor_bias : rad/s per axis; noise, seed: :class:`GX1Sensor`'s
     silences, losses : ``[(start, end)]`` s, sensor silences and receiver losses
+    telemetry : an observer of what the system shows (:class:`sim.telemetry.FlightTelemetry`),
+        called once per sample period, or ``None``
     """
     duration: float
     config: Config
@@ -282,6 +284,7 @@ class Flight:
     silences: list = field(default_factory=list)
     losses: list = field(default_factory=list)
     vehicle_step: float = 1e-3
+    telemetry: object = None
 
     def steps(self):
         """The flight as a generator: it yields each controller request ``(rates, dt,
@@ -316,7 +319,7 @@ class Flight:
                     widths = self.pilot.widths(t, roll, pitch)
                     sticks = tuple(round(w * clk) for w in widths[:4])
                     arming.last_pulse = t
-            reply = None
+            reply, rates = None, None
             if not (self.silences and any(a <= t < b for a, b in self.silences)):
                 rates, dt = sensor.sample(k, vehicle.rates)
                 state = arming.state
@@ -334,6 +337,12 @@ class Flight:
                 run = state == ArmingModel.ARMED and command is not None
                 esc = [esc_min + m / clk for m in command] if run else [esc_min] * 4
                 escs = [esc_command(w) for w in esc]
+            if self.telemetry is not None:
+                self.telemetry.sample(
+                    t, words=rates, reply=reply, state=state, init_done=init_done,
+                    sensor_ok=t - arming.last_sensor < arming.grace,
+                    receiver_ok=t - arming.last_pulse < arming.timeout, sticks=widths, esc=esc,
+                    counts=[w // sensor.rate_gain for w in rates] if rates else (0, 0, 0))
             log["rates"].append(vehicle.rates)
             vehicle.advance(escs, period)
             log["t"].append(t)

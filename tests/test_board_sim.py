@@ -92,7 +92,7 @@ def test_board_pins_show_the_system(icarus, tmp_path):
     trace, changes = run_board(tmp_path, switches=0b01)       # SW1-SW0 = 01: roll
     board = at_every_cycle(changes, trace.cycles + RESET_STAGES)
     system = at_every_cycle([(c, (esc << 1) | tx | status << 8)
-                             for c, esc, tx, status in trace.changes], trace.cycles)
+                             for c, esc, tx, status, _ in trace.changes], trace.cycles)
     status_of = {c: trace.status(c) for c, *_ in trace.changes}
     led_names = ("sensor_ok", "initialising", "armed", "failsafe", "receiver_ok", "overflow",
                  "saturated")
