@@ -29,9 +29,10 @@ demo: verilog ise report fly ulx3s
 	@echo "demo outputs: $(BUILD)/verilog/ $(BUILD)/ise/ $(BUILD)/report/resources.md" \
 	      "$(BUILD)/fly/ $(ULX3S)/"
 
-## fly: a short hover + doublet flight with the controller's model in the loop (plots, log)
+## fly: a short hover + doublet flight with the controller's model in the loop (plots, log, and
+## the MAVLink telemetry as a .tlog)
 fly: $(STAMP)
-	$(BIN)/gyrostab fly hover-doublet --out $(BUILD)/fly
+	$(BIN)/gyrostab fly hover-doublet --out $(BUILD)/fly --tlog $(BUILD)/fly/hover-doublet.tlog
 
 ## test: the whole test suite
 test: $(STAMP)

@@ -242,14 +242,21 @@ def _fly(args):
     from sim.flight import fly
     from sim.flightlog import describe, plot, save, summarise, to_json
     from sim.scenario import load
+    from sim.telemetry import FlightTelemetry, write_tlog
     try:
         flight, scenario = load(args.scenario, duration=args.duration,
                                 architecture=args.architecture)
     except ValueError as error:
         raise SystemExit(f"gyrostab fly: {error}") from None
-    log, seconds = fly(flight, args.backend)
     os.makedirs(args.out, exist_ok=True)
+    if args.tlog:
+        _check_writable("gyrostab fly", "--tlog", args.tlog)
     stem = os.path.join(args.out, scenario["name"])
+    if args.backend == "top":
+        return _fly_top(args, flight, scenario, stem)
+    if args.tlog:
+        flight.telemetry = FlightTelemetry(flight.config)
+    log, seconds = fly(flight, args.backend)
     summary = summarise(log, scenario)
     summary["backend"] = args.backend
     summary["realtime_factor"] = flight.duration / seconds
@@ -259,7 +266,60 @@ def _fly(args):
     print("\n".join(describe(summary)))
     print(f"  backend {args.backend}: {seconds:.1f} s, {flight.duration / seconds:.1f} x real "
           f"time")
-    print(f"written: {stem}.npz {stem}.json {stem}.png")
+    written = [f"{stem}.npz", f"{stem}.json", f"{stem}.png"]
+    if args.tlog:
+        frames = flight.telemetry.frames()
+        write_tlog(args.tlog, frames)
+        print(f"  telemetry (the downlink's model): {len(frames)} MAVLink frames")
+        written.append(args.tlog)
+    print("written: " + " ".join(written))
+
+
+def _check_writable(command, option, path):
+    from .telemetry import fail
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        fail(f"{command}: {option} {path}: the folder {folder} does not exist")
+    if os.path.isdir(path):
+        fail(f"{command}: {option} {path}: a directory, not a file")
+
+
+def _fly_top(args, flight, scenario, stem):
+    """Backend 3 in Verilator: the whole top level on its pins; the log and plots come from
+    the telemetry pin, as the ground tool makes them."""
+    from sim.telemetry import write_tlog
+    from .cosim import fly_top_level_verilated
+    from .crosssim import SimulatorMissing
+    from .telemetry import Reception, plot, save, to_log
+    from .toplevel import check_top_level, telemetry_frames
+    try:
+        run = fly_top_level_verilated(flight)
+    except SimulatorMissing as error:
+        from .telemetry import fail
+        fail(f"gyrostab fly: --backend top: {error}")
+    updates, pulses = check_top_level(run)
+    frames = telemetry_frames(run)
+    reception = Reception()
+    for us, data in frames:
+        reception.feed(data, us / 1e6)
+    reception.finish()
+    print(f"flight {scenario['name']}: {flight.duration:.1f} s, the whole top level in "
+          f"Verilator at {run['config'].clk_freq / 1e6:g} MHz in {run['seconds']:.1f} s")
+    print(f"  {updates} updates and {pulses} armed ESC pulses equal to the model's")
+    print(f"  telemetry pin: {len(frames)} MAVLink frames; " + reception.status_line())
+    log = to_log(reception)
+    save(log, f"{stem}.npz")
+    plot(log, f"gyrostab fly {scenario['name']} --backend top (telemetry pin)", f"{stem}.png")
+    written = [f"{stem}.npz", f"{stem}.png"]
+    if args.tlog:
+        write_tlog(args.tlog, frames)
+        written.append(args.tlog)
+    print("written: " + " ".join(written))
+
+
+def _telemetry(args):
+    from .telemetry import main
+    main(args)
 
 
 def _bench(args):
@@ -422,9 +482,14 @@ def build_parser():
     p.add_argument("scenario", metavar="SCENARIO",
                    help="hover, hover-doublet, roll-step, long-hover, failsafe-sensor, "
                         "failsafe-receiver, or a file")
-    p.add_argument("--backend", choices=("model", "pysim"), default="model",
-                   help="the bit-accurate model, or the gateware in pysim at transaction "
-                        "level (default: %(default)s)")
+    p.add_argument("--backend", choices=("model", "pysim", "top"), default="model",
+                   help="the bit-accurate model, the gateware in pysim at transaction "
+                        "level, or the whole top level on its pins in Verilator at 800 kHz "
+                        "(its log and plots from the telemetry pin) (default: %(default)s)")
+    p.add_argument("--tlog", metavar="FILE", default=None,
+                   help="also write the MAVLink telemetry as a .tlog: the downlink's model "
+                        "for model and pysim, the bytes on the telemetry pin for top "
+                        "(default: %(default)s)")
     p.add_argument("--architecture", choices=("paper", "minimal"), default=None,
                    help="the DCM engine's (default: the scenario's)")
     p.add_argument("--duration", metavar="S", type=float, default=None,
@@ -432,6 +497,27 @@ def build_parser():
     p.add_argument("--out", metavar="DIR", default="build/fly",
                    help="output directory (default: %(default)s)")
     p.set_defaults(func=_fly)
+
+    p = sub.add_parser("telemetry", formatter_class=formatter,
+                       help="read the MAVLink telemetry: status, log and plots",
+                       description="Read the MAVLink v2 downlink from a serial port, a .tlog "
+                                   "or a raw capture, decode it with pymavlink, show a status "
+                                   "line (attitude, armed state, the GX1 link's errors, "
+                                   "message rates, CRC errors, sequence gaps) and write the "
+                                   "log (.npz) and plots (.png) gyrostab fly writes.")
+    p.add_argument("source", metavar="SOURCE",
+                   help="a serial port (e.g. /dev/ttyUSB0), a .tlog or a raw capture")
+    p.add_argument("--baud", metavar="N", type=int, default=57600,
+                   help="the serial port's rate (default: %(default)s)")
+    p.add_argument("--format", choices=("tlog", "raw"), default=None,
+                   help="a file's format (default: from its extension and content)")
+    p.add_argument("--seconds", metavar="S", type=float, default=None,
+                   help="read a serial port this long (default: until Ctrl-C)")
+    p.add_argument("--name", metavar="NAME", default=None,
+                   help="the output files' name (default: the source's)")
+    p.add_argument("--out", metavar="DIR", default="build/telemetry",
+                   help="output directory (default: %(default)s)")
+    p.set_defaults(func=_telemetry)
 
     p = sub.add_parser("ise", formatter_class=formatter,
                        help="write the ISE project for the Spartan-3 Starter Board",
