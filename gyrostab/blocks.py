@@ -23,6 +23,7 @@ from hdl.arming import Arming
 from hdl.control import ControlLaw
 from hdl.top import Gyrostab
 from hdl.display import StatusDisplay
+from hdl.telemetry import Telemetry
 
 
 __all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name", "Group", "GROUPS", "DEVICES"]
@@ -190,6 +191,17 @@ BLOCKS = [
           target_slices=150, target_mult18=2),
     Block("status_display", "Status display (4 decimal digits, 1 kHz scan)",
           lambda: StatusDisplay(_CLK_FREQ), {"clk_freq": _CLK_FREQ}),
+    Block("telemetry", "Telemetry: MAVLink v2 scheduler, encoder, UART (57600 baud)",
+          lambda: Telemetry(_CONFIG),
+          {"clk_freq": _CONFIG.clk_freq, "telemetry_baud": _CONFIG.telemetry_baud,
+           "system_id": _CONFIG.system_id,
+           "rates_hz": f"ATTITUDE {_CONFIG.telemetry_attitude_rate}, HEARTBEAT "
+                       f"{_CONFIG.telemetry_heartbeat_rate}, SYS_STATUS "
+                       f"{_CONFIG.telemetry_sys_status_rate}, RC_CHANNELS "
+                       f"{_CONFIG.telemetry_rc_rate}, SERVO_OUTPUT_RAW "
+                       f"{_CONFIG.telemetry_servo_rate}",
+           "raw_imu_decimation": _CONFIG.raw_imu_decimation},
+          target_slices=150, target_mult18=0),
     _system_block("gyrostab_paper", "Whole system, paper DCM (link to ESC outputs)", "paper",
                   target_slices=_XC3S200_SLICES, target_mult18=_XC3S200_MULT18),
     _system_block("gyrostab_minimal", "Whole system, minimal DCM (link to ESC outputs)",

@@ -166,8 +166,6 @@ class Telemetry(wiring.Component):
         The GX1's words of every good packet (:attr:`hdl.uart_gx1.GX1Link.raw`).
     tx : ``Out(1)``
         The telemetry line, idle high.
-    frames : ``Out(16)``
-        Frames sent (wraps).
     """
     def __init__(self, config=Config()):
         if not isinstance(config, Config):
@@ -184,7 +182,6 @@ class Telemetry(wiring.Component):
             "attitude_new": In(1), "sticks_new": In(1), "esc_new": In(1), "good": In(1),
             "raw": In(stream.Signature(word_layout(), always_ready=True)),
             "tx": Out(1, init=1),
-            "frames": Out(16),
         })
 
     @property
@@ -214,11 +211,13 @@ class Telemetry(wiring.Component):
             starts.append(len(flat))
             flat += progs[msg.name] + [(Op.END, 0)]
         pc = Signal(range(len(flat)))
-        op, arg = Signal(range(7)), Signal(8)
-        with m.Switch(pc):
-            for k, (o, a) in enumerate(flat):
-                with m.Case(k):
-                    m.d.comb += [op.eq(o), arg.eq(a)]
+        op, arg = Signal(3), Signal(8)
+        # A block RAM, read a cycle after pc is set (FETCH, then DECODE).
+        m.submodules.program = rom = Memory(shape=11, depth=len(flat),
+                                            init=[o | a << 3 for o, a in flat],
+                                            attrs={"ram_style": "block"})
+        rom_r = rom.read_port()
+        m.d.comb += [rom_r.addr.eq(pc), op.eq(rom_r.data[:3]), arg.eq(rom_r.data[3:])]
 
         # --- The millisecond clock and the schedule -----------------------------------------
         prescaler = Signal(range(self._ms))
@@ -265,7 +264,8 @@ class Telemetry(wiring.Component):
         m.d.comb += ready_set.eq(due & ~Mux(writing | self.raw.valid, Const(1 << raw_k, n_msgs), 0))
 
         # --- The GX1's raw words and the counters' strobes --------------------------------
-        m.submodules.raw_words = raw_mem = Memory(shape=16, depth=16, init=[])
+        m.submodules.raw_words = raw_mem = Memory(shape=16, depth=16, init=[],
+                                                  attrs={"ram_style": "block"})
         raw_w = raw_mem.write_port()
         raw_r = raw_mem.read_port()
         m.d.comb += [raw_w.addr.eq(self.raw.payload.index), raw_w.data.eq(self.raw.payload.word),
@@ -320,7 +320,8 @@ class Telemetry(wiring.Component):
                 with m.Case(k):
                     m.d.comb += width.eq(v)
         # --- The payload builder and the encoder -------------------------------------------
-        m.submodules.payload = payload_mem = Memory(shape=8, depth=64, init=[])
+        m.submodules.payload = payload_mem = Memory(shape=8, depth=64, init=[],
+                                                    attrs={"ram_style": "block"})
         pw = payload_mem.write_port()
         pr = payload_mem.read_port()
         msg = Signal(range(n_msgs))
@@ -399,7 +400,10 @@ class Telemetry(wiring.Component):
                             m.d.comb += take[k].eq(1)
                             begin(k)
                     m.next = "FETCH"
-            with m.State("FETCH"):
+            with m.State("FETCH"):                 # the program memory reads pc
+                m.d.comb += building.eq(1)
+                m.next = "DECODE"
+            with m.State("DECODE"):
                 m.d.comb += building.eq(1)
                 with m.Switch(op):
                     with m.Case(Op.END):
@@ -497,6 +501,6 @@ class Telemetry(wiring.Component):
             with m.State("CRC_HI"):
                 m.d.comb += [uart.i.payload.eq(crc[8:]), uart.i.valid.eq(1)]
                 with m.If(uart.i.ready):
-                    m.d.sync += [sequence.eq(sequence + 1), self.frames.eq(self.frames + 1)]
+                    m.d.sync += sequence.eq(sequence + 1)
                     m.next = "IDLE"
         return m
