@@ -380,9 +380,9 @@ def _run(command, workdir):
 class Scenario:
     """A short flight for the cross-simulation, at a reduced clock (200 kHz, 9600 baud, 40
     data sets per second, 5 ms ticks, a 0.1 s initialisation, a 50 ms receiver timeout: every
-    duration a whole number of cycles; the telemetry at 9600 baud too, HEARTBEAT at 10 Hz,
-    ATTITUDE at 5 Hz, RC_CHANNELS and SERVO_OUTPUT_RAW at 2 Hz, so that its frames show
-    each state within the run): still for the bias initialisation, then rolling
+    duration a whole number of cycles; the telemetry at 14400 baud, HEARTBEAT at 10 Hz,
+    ATTITUDE at 5 Hz, SYS_STATUS, RC_CHANNELS and SERVO_OUTPUT_RAW at 2 Hz, so that its
+    frames show each state within the run): still for the bias initialisation, then rolling
     right and pitching down; centred sticks, armed at 0.2 s, half throttle from 0.26 s, the
     receiver lost at ``loss``; one packet in five corrupted (bit flips, garbage, framing)."""
     seconds: float = 0.55
@@ -394,8 +394,9 @@ class Scenario:
         return Config(clk_freq=200_000, baud=9600, sample_rate=40,
                       tick_period=Fraction(1, 200), init_period=Fraction(1, 10),
                       architecture=architecture, receiver_timeout=Fraction(1, 20),
-                      telemetry_baud=9600, telemetry_heartbeat_rate=10,
-                      telemetry_attitude_rate=5, telemetry_rc_rate=2, telemetry_servo_rate=2)
+                      telemetry_baud=14400, telemetry_heartbeat_rate=10,
+                      telemetry_attitude_rate=5, telemetry_sys_status_rate=2,
+                      telemetry_rc_rate=2, telemetry_servo_rate=2)
 
     @staticmethod
     def rates(t):

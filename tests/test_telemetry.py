@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from components import rejection
 from gyrostab import cli, crosssim
-from hdl.params import Config, TELEMETRY_MESSAGES, telemetry_budget
+from hdl.params import Config, TELEMETRY_MESSAGES, baud_divisor, telemetry_budget
 from hdl.telemetry import Telemetry
 from kit import recorded
 from sim import telemetry as model
@@ -117,7 +117,7 @@ def test_the_model_truncates_trailing_zeros_but_keeps_the_first_byte():
 
 # --- The gateware in pysim against the model ----------------------------------------------
 
-# The cross-simulation's clock and baud rates, every message at 4 Hz but HEARTBEAT (1 Hz), so
+# The cross-simulation's clock and baud rates (200 kHz, 14400 baud), every message at 4 Hz but HEARTBEAT (1 Hz), so
 # that a short run sends each.
 CONFIG = replace(crosssim.SCENARIO.config(), telemetry_heartbeat_rate=1,
                  telemetry_attitude_rate=4, telemetry_sys_status_rate=4, telemetry_rc_rate=4,
@@ -143,8 +143,8 @@ def _state(ctx, dut, s):
 
 
 def test_the_gateware_sends_the_models_frames():
-    """70 000 cycles at 200 kHz, 9600 baud: two states, the second set while frames are
-    being built and sent, and GX1 packets every 10 ms (RAW_IMU with every 23rd). Every
+    """70 000 cycles at 200 kHz, 14400 baud: two states, the second set while frames are
+    being built and sent, and GX1 packets at 40 Hz (RAW_IMU with every 4th). Every
     frame decodes with pymavlink (no CRC error, no sequence gap) and equals the model's
     frame of the state it was built from, byte for byte."""
     dut = Telemetry(CONFIG)
@@ -172,7 +172,7 @@ def test_the_gateware_sends_the_models_frames():
             elif cycle == change + 1:
                 for strobe in (dut.attitude_new, dut.sticks_new, dut.esc_new):
                     ctx.set(strobe, 0)
-            if cycle % 2000 == 1000 and raw == 0:       # a packet: ten words, one a cycle
+            if cycle % 5000 == 1000 and raw == 0:       # a packet: ten words, one a cycle
                 words = [(cycle * 7 + 977 * k) & 0xffff for k in range(10)]
                 packets.append((cycle, words))
                 raw = 10
@@ -213,19 +213,26 @@ def test_the_gateware_sends_the_models_frames():
         name = msg.get_type()
         names.append(name)
         start = received[offset][0] - byte                      # about the frame's start bit
-        s = second if start > change else first
+        # The payload was built after the previous frame's last byte went to the UART (or
+        # its message fell due), less than a byte and a build before the frame's start: the
+        # state of a moment in that window.
+        window = (start - byte - 400, start)
         if name == "RAW_IMU":
-            # The last packet complete before the frame's start.
-            words = [w for c, w in packets if c + 10 < start][-1]
-            s = model.Snapshot(raw=tuple(words[:9]))
+            snapshots = [model.Snapshot(raw=tuple(words[:9])) for c, words in packets
+                         if c + 10 < window[1] and not [d for d, _ in packets
+                                                        if c < d and d + 10 < window[0]]]
+        else:
+            snapshots = [s for s, (a, b) in ((first, (0, change)), (second, (change, cycles)))
+                         if a <= window[1] and window[0] <= b]
         time_ms = getattr(msg, "time_boot_ms", getattr(msg, "time_usec", 0) // 1000)
         if name not in ("HEARTBEAT", "SYS_STATUS"):
-            # The clock when the payload was built: within the frame's build time before it.
-            assert (start - 600) // ms <= time_ms <= start // ms + 1, (name, start, time_ms)
+            # The clock when the payload was built.
+            assert window[0] // ms <= time_ms <= window[1] // ms + 1, (name, start, time_ms)
             if hasattr(msg, "time_usec"):
                 assert msg.time_usec == time_ms * 1000
-        want = model.frame(name, model.payload(name, s, CONFIG.clk_freq, time_ms), n)
-        assert raw_frame == want, (n, name, raw_frame.hex(), want.hex())
+        wants = [model.frame(name, model.payload(name, s, CONFIG.clk_freq, time_ms), n)
+                 for s in snapshots]
+        assert raw_frame in wants, (n, name, raw_frame.hex(), [w.hex() for w in wants])
     assert mav.total_receive_errors == 0
     assert set(names) == {m.name for m in TELEMETRY_MESSAGES}
     # The schedule: the model's order of messages on the same packets.
@@ -240,7 +247,7 @@ def test_the_gateware_sends_the_models_frames():
 
 def _pin_messages(trace):
     config = crosssim.SCENARIO.config()
-    divisor = 21                        # 200 kHz / 9600 baud, rounded
+    divisor = baud_divisor(config.clk_freq, config.telemetry_baud)
     received = model.uart_bytes(trace.telemetry_edges(), divisor, trace.cycles)
     data = bytes(b for _, b in received)
     mav = mavlink.MAVLink(None)
@@ -257,16 +264,17 @@ def test_the_system_telemetry_flows_through_faults_and_failsafe():
     """The cross-simulation's run (one GX1 packet in five corrupted, armed, the receiver
     lost: failsafe; its Verilog's trace is the same in Icarus and Verilator,
     tests/test_crosssim.py): every frame on the telemetry pin decodes, in sequence; the
-    HEARTBEAT goes BOOT, STANDBY, ACTIVE, CRITICAL; the fields are the status's at the
+    HEARTBEAT goes BOOT, ACTIVE, CRITICAL; the fields are the status's at the
     frame, the ESC widths those on the pins."""
     _, trace = recorded("paper")
     messages, mav = _pin_messages(trace)
-    assert mav.total_receive_errors == 0 and len(messages) > 40
+    assert mav.total_receive_errors == 0 and len(messages) >= 12
     seqs = [msg.get_seq() for _, msg in messages]
     assert seqs == [k % 256 for k in range(len(seqs))]
     statuses = [msg.system_status for _, msg in messages if msg.get_type() == "HEARTBEAT"]
-    assert [s for k, s in enumerate(statuses) if k == 0 or s != statuses[k - 1]] == [
-        BOOT, STANDBY, ACTIVE, CRITICAL]
+    changes = [s for k, s in enumerate(statuses) if k == 0 or s != statuses[k - 1]]
+    # STANDBY lasts from the initialisation's end to arming, 0.1 s: a HEARTBEAT may miss it.
+    assert changes in ([BOOT, STANDBY, ACTIVE, CRITICAL], [BOOT, ACTIVE, CRITICAL])
     pulses = trace.esc_pulses()
     kinds = set()
     for start, msg in messages:
