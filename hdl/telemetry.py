@@ -279,13 +279,14 @@ class Telemetry(wiring.Component):
         candidates = Signal(range(DROP_RATE_WINDOW))
         rejects = Signal(range(DROP_RATE_WINDOW + 1))
         drop_rate = Signal(16)
+        counted = Signal.like(rejects)
+        m.d.comb += counted.eq(rejects + rejected)
         with m.If(self.good | rejected):
             with m.If(candidates == DROP_RATE_WINDOW - 1):
                 # c% = rejected / 625 x 10000 = rejected x 16
-                m.d.sync += [drop_rate.eq((rejects + rejected) << 4), candidates.eq(0),
-                             rejects.eq(0)]
+                m.d.sync += [drop_rate.eq(counted << 4), candidates.eq(0), rejects.eq(0)]
             with m.Else():
-                m.d.sync += [candidates.eq(candidates + 1), rejects.eq(rejects + rejected)]
+                m.d.sync += [candidates.eq(candidates + 1), rejects.eq(counted)]
 
         # --- Sources -------------------------------------------------------------------
         system_status = Mux(s.state == ArmState.FAILSAFE, MAV_STATE["CRITICAL"],
@@ -353,16 +354,16 @@ class Telemetry(wiring.Component):
             # v2 truncation keeps at least the payload's first byte.
             m.d.sync += [msg.eq(k), pc.eq(starts[k]), index.eq(0), length.eq(1), dirty.eq(0)]
 
-        k_byte = Signal(range(64 + 16))     # the frame byte being sent
+        k_byte = Signal(range(10))          # the header byte being sent
         crc = Signal(16, init=0xffff)
-        primed = Signal()                   # the payload memory's output is k_byte's
+        primed = Signal()                   # the payload memory's output is index's
         msgids = Signal(24)
         extra = Signal(8)
         with m.Switch(msg):
             for k, entry in enumerate(TELEMETRY_MESSAGES):
                 with m.Case(k):
                     m.d.comb += [msgids.eq(entry.msgid), extra.eq(entry.crc_extra)]
-        m.d.comb += [pw.addr.eq(index), pw.data.eq(out[:8]), pr.addr.eq(k_byte - 10)]
+        m.d.comb += [pw.addr.eq(index), pw.data.eq(out[:8]), pr.addr.eq(index)]
 
         header = Signal(8)
         with m.Switch(k_byte):
@@ -479,16 +480,17 @@ class Telemetry(wiring.Component):
                         m.d.sync += k_byte.eq(1)
                 with m.Else():
                     def next_header():
-                        m.d.sync += [k_byte.eq(k_byte + 1), primed.eq(0)]
+                        m.d.sync += k_byte.eq(k_byte + 1)
                         with m.If(k_byte == 9):
+                            m.d.sync += [index.eq(0), left.eq(length), primed.eq(0)]
                             m.next = "PAYLOAD"
                     send(header, next_header)
             with m.State("PAYLOAD"):
                 m.d.sync += primed.eq(1)
                 with m.If(primed):
                     def next_payload():
-                        m.d.sync += [k_byte.eq(k_byte + 1), primed.eq(0)]
-                        with m.If(k_byte == length + 9):
+                        m.d.sync += [index.eq(index + 1), left.eq(left - 1), primed.eq(0)]
+                        with m.If(left == 1):
                             m.next = "EXTRA"
                     send(pr.data, next_payload)
             with m.State("EXTRA"):
