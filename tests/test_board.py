@@ -32,6 +32,8 @@ def test_ise_project(tmp_path, platform, part, architecture):
         assert f'NET "receiver_0__io<{k}>" LOC={b1[pin]};' in ucf
     for k, pin in enumerate(ESC_PINS):
         assert f'NET "esc_0__io<{k}>" LOC={b1[pin]};' in ucf
+    # The telemetry's TX on A2 pin 4 (both sources: E6).
+    assert 'NET "telemetry_0__io" LOC=E6;' in ucf
     assert ucf.count("IOSTANDARD=LVCMOS33") == ucf.count(" LOC=")
     xst = (tmp_path / "gyrostab.xst").read_text()
     assert f"-p {part}" in xst and "-top gyrostab" in xst

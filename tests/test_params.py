@@ -52,8 +52,10 @@ def test_config_reaches_the_blocks():
     c = Config(clk_freq=1_000_000, baud=9600, sample_rate=40, sensor_grace=Fraction(1, 10),
                throttle_low=Fraction(12, 10_000), switch_on=Fraction(16, 10_000),
                gx1_timeout=Fraction(1, 5), esc_min=Fraction(9, 10_000),
-               esc_span_width=Fraction(12, 10_000), receiver_timeout=Fraction(1, 5))
+               esc_span_width=Fraction(12, 10_000), receiver_timeout=Fraction(1, 5),
+               telemetry=False)        # 57600 baud is 2.1 % off at 1 MHz
     top = Gyrostab(c)
+    assert top.telemetry_block is None
     assert (top.arming.sensor_grace_cycles, top.arming.throttle_low_cycles,
             top.arming.switch_on_cycles) == (100_000, 1200, 1600)
     assert top.link.timeout_cycles == 200_000

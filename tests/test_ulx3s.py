@@ -55,7 +55,9 @@ def test_pins_are_the_tables():
 def test_no_pin_is_used_twice():
     """A typo that puts two signals on one ball would pass every other test."""
     sites = _sites(_plan(BoardTop()).files["top.lpf"])
-    assert len(sites) == 1 + 1 + 2 + 5 + 4 + 8      # clock, button, GX1, receiver, ESCs, LEDs
+    # clock, button, GX1, receiver, ESCs, LEDs, telemetry (the FTDI's RXD)
+    assert len(sites) == 1 + 1 + 2 + 5 + 4 + 8 + 1
+    assert "L4" in sites.values()
     assert len(set(sites.values())) == len(sites)
 
 
@@ -78,7 +80,7 @@ def test_system_behind_the_bypassed_pll_is_the_cross_simulated_one():
     fragment = Fragment.get(board, platform)
     names = {name for _, name, _ in fragment.subfragments}
     assert names == {"clk25", "button", "reset_sync", "system", "rx", "tx", "receiver", "esc",
-                     "led"}
+                     "telemetry", "led"}
     system = next(f for f, name, _ in fragment.subfragments if name == "system")
     assert board.system in system.origins
     # The design the platform converts holds the same hierarchy below the system.
