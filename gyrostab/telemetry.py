@@ -111,9 +111,9 @@ class Reception:
         parts = []
         att = self.last("ATTITUDE")
         if att is not None:
-            parts.append(f"t {att.time_boot_ms / 1e3:7.2f} s  roll {math.degrees(att.roll):+6.2f}"
-                         f" pitch {math.degrees(att.pitch):+6.2f} yaw {math.degrees(att.yaw):+7.2f}"
-                         f" deg")
+            roll, pitch, yaw = (math.degrees(a) for a in (att.roll, att.pitch, att.yaw))
+            parts.append(f"t {att.time_boot_ms / 1e3:7.2f} s  roll {roll:+6.2f} pitch "
+                         f"{pitch:+6.2f} yaw {yaw:+7.2f} deg")
         hb = self.last("HEARTBEAT")
         if hb is not None:
             armed = "ARMED" if hb.base_mode & _ARMED_FLAG else "disarmed"
@@ -307,14 +307,19 @@ def main(args):
     """``gyrostab telemetry``: returns the exit status."""
     command = "gyrostab telemetry"
 
+    shown = []
+
     def live(reception):
         print("\r" + reception.status_line()[:200], end="", file=sys.stderr, flush=True)
+        shown.append(True)
 
     try:
         reception = receive(args.source, baud=args.baud, fmt=args.format,
                             seconds=args.seconds, live=live)
     except TelemetryError as error:
         fail(f"{command}: {error}")
+    if shown:
+        print(file=sys.stderr)
     counts = reception.counts()
     print(f"{args.source}: {reception.bytes} bytes, {sum(counts.values())} messages "
           f"({', '.join(f'{k} {v}' for k, v in sorted(counts.items())) or 'none'})")

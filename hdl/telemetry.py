@@ -21,7 +21,8 @@ Three parts, one concern each, in one component (:class:`Telemetry`):
   strobe (a control update's snapshot, a receiver pulse, an ESC period boundary, a GX1
   packet, a counter step); if the message's own strobe fires while its payload is built, the
   build starts again, so one message holds one snapshot. The clock's ticks wait while a
-  payload is built. The builder only reads: nothing in the control path waits for it.
+  payload is built (up to three; they catch up after it). The builder only reads: nothing in
+  the control path waits for it.
 * **Encoder.** The frame goes to the UART from the header (STX 0xFD, length, incompat 0,
   compat 0, sequence, system id, component id 1, the 24-bit message id), the buffer and the
   checksum: CRC-16/MCRF4XX over everything after STX and then the message's CRC_EXTRA,
@@ -221,19 +222,19 @@ class Telemetry(wiring.Component):
 
         # --- The millisecond clock and the schedule -----------------------------------------
         prescaler = Signal(range(self._ms))
-        tick_pending = Signal()
+        pending = Signal(range(4))      # milliseconds that passed during a build
         time_ms, time_us = Signal(32), Signal(32)
         building = Signal()
-        with m.If(prescaler == self._ms - 1):
-            m.d.sync += [prescaler.eq(0), tick_pending.eq(1)]
-        with m.Else():
-            m.d.sync += prescaler.eq(prescaler + 1)
+        wrap = prescaler == self._ms - 1
+        m.d.sync += prescaler.eq(Mux(wrap, 0, prescaler + 1))
         tick = Signal()
-        m.d.comb += tick.eq(tick_pending & ~building)
+        m.d.comb += tick.eq((pending != 0) & ~building)
+        with m.If(wrap & ~tick):
+            m.d.sync += pending.eq(pending + 1)
+        with m.Elif(~wrap & tick):
+            m.d.sync += pending.eq(pending - 1)
         with m.If(tick):
             m.d.sync += [time_ms.eq(time_ms + 1), time_us.eq(time_us + 1000)]
-            with m.If(prescaler != self._ms - 1):
-                m.d.sync += tick_pending.eq(0)
 
         due = Signal(n_msgs)
         take = Signal(n_msgs)           # the message whose build starts (one-hot)
@@ -261,7 +262,8 @@ class Telemetry(wiring.Component):
         m.d.comb += falls_due[raw_k].eq(packet_done & (packets == decimation - 1))
         m.d.sync += due.eq(due & ~take | falls_due)
         ready_set = Signal(n_msgs)      # due, and RAW_IMU not while a packet comes in
-        m.d.comb += ready_set.eq(due & ~Mux(writing | self.raw.valid, Const(1 << raw_k, n_msgs), 0))
+        held = Mux(writing | self.raw.valid, Const(1 << raw_k, n_msgs), 0)
+        m.d.comb += ready_set.eq(due & ~held)
 
         # --- The GX1's raw words and the counters' strobes --------------------------------
         m.submodules.raw_words = raw_mem = Memory(shape=16, depth=16, init=[],

@@ -18,8 +18,8 @@ also runs alone.
 :class:`hdl.params.Config` holds every generator parameter in one place, with the paper's
 defaults, and checks that they fit together. With ``Config.telemetry`` (the default) the
 MAVLink downlink of :mod:`hdl.telemetry` reads the state on its own pin; it only reads, so the
-control path is the same cycle for cycle with it or without it. The board (LEDs, seven-segment display, pins) is
-``boards/spartan3_starter.py``'s business.
+control path is the same cycle for cycle with it or without it. The board (LEDs, seven-segment
+display, pins) is ``boards/spartan3_starter.py``'s business.
 """
 
 from amaranth.hdl import Module, Signal, Mux, signed, unsigned

@@ -20,11 +20,10 @@ as MAVProxy writes them and pymavlink, MAVExplorer and QGroundControl read them.
 import bisect
 import math
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from fractions import Fraction
 
-from hdl.params import (Config, MAVLINK_STX, TELEMETRY_MESSAGES, DROP_RATE_WINDOW, PACKET_LEN,
-                        baud_divisor, cycles_of)
+from hdl.params import MAVLINK_STX, TELEMETRY_MESSAGES, baud_divisor
 
 
 __all__ = ["Snapshot", "crc16", "payload", "frame", "split_frames", "uart_bytes",

@@ -112,13 +112,14 @@ def test_the_model_truncates_trailing_zeros_but_keeps_the_first_byte():
     body = model.payload("ATTITUDE", model.Snapshot(), CLK, 0)
     frame = model.frame("ATTITUDE", body, 0)
     assert len(body) == 28 and frame[1] == 1 and len(frame) == 13
-    assert model.frame("ATTITUDE", model.payload("ATTITUDE", model.Snapshot(), CLK, 256), 0)[1] == 2
+    later = model.payload("ATTITUDE", model.Snapshot(), CLK, 256)
+    assert model.frame("ATTITUDE", later, 0)[1] == 2
 
 
 # --- The gateware in pysim against the model ----------------------------------------------
 
-# The cross-simulation's clock and baud rates (200 kHz, 14400 baud), every message at 4 Hz but HEARTBEAT (1 Hz), so
-# that a short run sends each.
+# The cross-simulation's clock and baud rates (200 kHz, 14400 baud), every message at 4 Hz
+# but HEARTBEAT (1 Hz), so that a short run sends each.
 CONFIG = replace(crosssim.SCENARIO.config(), telemetry_heartbeat_rate=1,
                  telemetry_attitude_rate=4, telemetry_sys_status_rate=4, telemetry_rc_rate=4,
                  telemetry_servo_rate=4, raw_imu_decimation=None)
