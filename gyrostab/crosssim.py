@@ -7,7 +7,7 @@ receiver's five pulse lines. It is recorded in a pysim run with the sensor emula
 serial pins (:func:`record`): the emulator answers the gateware's continuous-mode command, so
 its line depends on the gateware, but it is a fixed list of edges once recorded, and the
 Verilog simulators replay that list. The trace is what leaves on the output pins, the ESC
-lines, ``tx`` and the status word, written whenever any of them changes.
+lines, ``tx``, the status word and the telemetry pin, written whenever any of them changes.
 
 Timing, the same in all three simulators: cycle ``k``'s rising edge comes half a cycle after
 time ``k`` (in cycles); an input event of cycle ``c`` is applied at time ``c``, so that edge

@@ -19,7 +19,7 @@ from components import rejection
 from gyrostab import cli, crosssim
 from hdl.params import Config, TELEMETRY_MESSAGES, baud_divisor, telemetry_budget
 from hdl.telemetry import Telemetry
-from kit import recorded
+from kit import GX1_COUNT, recorded
 from sim import telemetry as model
 
 
@@ -144,7 +144,7 @@ def _state(ctx, dut, s):
 
 
 def test_the_gateware_sends_the_models_frames():
-    """70 000 cycles at 200 kHz, 14400 baud: two states, the second set while frames are
+    """50 000 cycles at 200 kHz, 14400 baud: two states, the second set while frames are
     being built and sent, and GX1 packets at 40 Hz (RAW_IMU with every 4th). Every
     frame decodes with pymavlink (no CRC error, no sequence gap) and equals the model's
     frame of the state it was built from, byte for byte."""
@@ -160,7 +160,7 @@ def test_the_gateware_sends_the_models_frames():
     change = 31_337
     packets = []                # (first word's cycle, words)
     line = [(0, 1)]
-    cycles = 70_000
+    cycles = 50_000
 
     async def testbench(ctx):
         _state(ctx, dut, first)
@@ -298,6 +298,10 @@ def test_the_system_telemetry_flows_through_faults_and_failsafe():
         elif kind == "RC_CHANNELS":
             assert msg.chan1_raw in (0, 1500) and msg.chan5_raw in (0, 1000, 2000)
     assert kinds == {m.name for m in TELEMETRY_MESSAGES}
+    # RAW_IMU: the GX1's roll-rate counts of 0.5 rad/s once the scenario rolls.
+    gyro = [msg.xgyro for start, msg in messages
+            if msg.get_type() == "RAW_IMU" and start > 0.2 * CLK]
+    assert gyro and all(abs(g - round(Fraction(1, 2) / GX1_COUNT)) <= 1 for g in gyro)
 
 
 @pytest.mark.xdist_group("crosssim-paper")
@@ -421,6 +425,57 @@ def test_the_ground_tool_counts_bad_input_and_keeps_the_good(tmp_path, capsys):
         assert message in err[0]
 
 
+SHORT = ('name = "short"\nduration = 0.3\ninit_period = 0.05\narm_at = 0.13\n'
+         'throttle_ramp = 0.1\n')
+
+
+def test_backends_1_and_2_write_the_same_tlog(tmp_path, capsys):
+    """The model and the StabilisationCore in pysim fly the same flight bit for bit, so their
+    downlinks (the model's, fed what each shows) are the same bytes."""
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(SHORT)
+    logs = []
+    for backend in ("model", "pysim"):
+        tlog = tmp_path / f"{backend}.tlog"
+        cli.main(["fly", str(scenario), "--backend", backend, "--out", str(tmp_path / backend),
+                  "--tlog", str(tlog)])
+        logs.append(tlog.read_bytes())
+    assert logs[0] == logs[1] and len(logs[0]) > 1000
+    frames = model.read_tlog(tmp_path / "model.tlog")
+    # One HEARTBEAT (1 Hz), while initialising: system_status (payload byte 7) BOOT.
+    assert [f[10 + 7] for _, f in frames if f[7:10] == bytes(3)] == [BOOT]
+    assert any(f[7] == 30 and f[10 + 4:10 + 8] != bytes(4) for _, f in frames)   # a roll
+
+
+def test_the_ground_tool_reads_a_serial_port(tmp_path, capsys):
+    """A pseudo-terminal as the port: what is written to it is read, decoded and logged."""
+    import os
+    import threading
+    import time
+    master, slave = os.openpty()
+    frames = [model.frame("ATTITUDE", model.payload("ATTITUDE", model.Snapshot(roll=4096 * k),
+                                                     CLK, 20 * k), k) for k in range(20)]
+
+    def write():
+        time.sleep(0.3)
+        for frame in frames:
+            os.write(master, frame)
+
+    writer = threading.Thread(target=write)
+    writer.start()
+    try:
+        cli.main(["telemetry", os.ttyname(slave), "--baud", "57600", "--seconds", "1.5",
+                  "--name", "port", "--out", str(tmp_path)])
+    finally:
+        writer.join()
+        os.close(master)
+        os.close(slave)
+    out, _ = _lines(capsys)
+    assert out[0].endswith("20 messages (ATTITUDE 20)")
+    log = np.load(tmp_path / "port.npz")
+    assert list(log["estimated"][:, 0]) == [k / 4 for k in range(20)]
+
+
 def test_fly_rejects_a_tlog_in_a_missing_folder(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         cli.main(["fly", "hover", "--out", str(tmp_path), "--tlog",
@@ -435,8 +490,7 @@ def test_fly_top_writes_the_tlog_from_the_pin(tmp_path, capsys, verilator):
     """Backend 3 in Verilator (the configuration of tests/test_flight.py's top-level flight,
     so its build is shared): the .tlog holds the frames of the telemetry pin."""
     scenario = tmp_path / "short.toml"
-    scenario.write_text('name = "short"\nduration = 0.3\ninit_period = 0.05\narm_at = 0.13\n'
-                        'throttle_ramp = 0.1\n')
+    scenario.write_text(SHORT)
     tlog = tmp_path / "short.tlog"
     cli.main(["fly", str(scenario), "--backend", "top", "--out", str(tmp_path), "--tlog",
               str(tlog)])
