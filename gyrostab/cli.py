@@ -510,11 +510,11 @@ def build_parser():
     p.add_argument("--baud", metavar="N", type=int, default=57600,
                    help="the serial port's rate (default: %(default)s)")
     p.add_argument("--format", choices=("tlog", "raw"), default=None,
-                   help="a file's format (default: from its extension and content)")
+                   help="a file's format, if not its extension's or its content's")
     p.add_argument("--seconds", metavar="S", type=float, default=None,
-                   help="read a serial port this long (default: until Ctrl-C)")
+                   help="read a serial port this long, not until Ctrl-C")
     p.add_argument("--name", metavar="NAME", default=None,
-                   help="the output files' name (default: the source's)")
+                   help="the output files' name, if not the source's")
     p.add_argument("--out", metavar="DIR", default="build/telemetry",
                    help="output directory (default: %(default)s)")
     p.set_defaults(func=_telemetry)
