@@ -91,7 +91,7 @@ def fly_top_level_verilated(flight, clk_freq=800_000):
     :class:`gyrostab.toplevel.TopLevelRig` around it, observing the same values (the internal ones
     as probes) at the cycles where they change or a strobe among them is high. Returns the
     same dict."""
-    from .toplevel import TopLevelRig
+    from .toplevel import TopLevelRig, telemetry_line
 
     require("verilator")
     rig = TopLevelRig(flight, clk_freq)
@@ -102,6 +102,7 @@ def fly_top_level_verilated(flight, clk_freq=800_000):
     model = VerilatedModel(dut, name="gyrostab", probes=probes)
     model.schedule(dut.receiver, rig.receiver_edges)
     esc, status = model.trace(dut.esc), model.trace(dut.status)
+    line = model.trace(dut.telemetry)
     logs = {id(v): model.trace(v) for v in probes}
     armed = status_layout()["armed"].offset
     done = 0
@@ -135,6 +136,7 @@ def fly_top_level_verilated(flight, clk_freq=800_000):
     pins.run(rig.cycles)
     observe(rig.cycles)
     out = rig.finish()
+    out["telemetry"] = telemetry_line(line, rig.cycles)
     out["seconds"] = time.perf_counter() - start
     return out
 
