@@ -9,7 +9,7 @@ import pytest
 
 from hdl.formats import FloatFormat, FixedFormat
 from kit import TICK, sensor_rates
-from sim import attitude, fpmodel
+from sim import attitude, fastcore, fpmodel
 
 
 def test_bias_bits_follow_eq_10():
@@ -102,21 +102,21 @@ def test_motion_rates_are_the_derivative_of_its_attitude():
 
 def test_paper_format_arithmetic_error_within_a_hundredth_of_a_degree():
     """The accuracy bound: roll and pitch of the 6/18 core against the float64 DCM of
-    the same inputs over the 60 s profile (arithmetic error alone)."""
+    the same inputs over the 60 s profile (arithmetic error alone). The 60 s run is the
+    model's compiled twin's, which tests/test_fastcore.py holds to the model bit for bit."""
     fmt, angle = FloatFormat(6, 18), FixedFormat(2, 14)
     f = float(attitude.DEFAULT_SAMPLE_RATE)
     t = np.arange(1, int(60 * f) + 1) / f
     rates = sensor_rates(attitude.fig7_motion().body_rates(t))
     dt = np.full(len(t), TICK, np.int64)
     rf, df = attitude.corrected_format(21, 16, 0), attitude.dt_format(18, 10)
-    c = attitude.propagate(fmt, attitude.increments(fmt, rf, df, rates, dt))
+    c, angles, _, _ = fastcore.run_core(fmt, rf, df, angle, rates, dt)
     ref = attitude.reference_propagate(rates / 2**16 * (dt / 2**10)[:, None])
     got = fpmodel.decode(fmt, c).reshape(-1, 3, 3)
     roll_err = np.degrees(np.abs(got[:, 2, 1] - ref[:, 2, 1])).max()
     pitch_err = np.degrees(np.abs(got[:, 2, 0] - ref[:, 2, 0])).max()
     assert roll_err <= 0.01 and pitch_err <= 0.01
     # And the Euler output is those elements to 2**-14 rad.
-    angles = attitude.euler(fmt, angle, c)
     assert np.abs(angles[:, 0] / 2**14 - got[:, 2, 1]).max() <= 2**-15
     assert np.abs(angles[:, 1] / 2**14 + got[:, 2, 0]).max() <= 2**-15
 
@@ -130,12 +130,13 @@ def test_renormalization_keeps_the_matrix_orthogonal():
     rates = sensor_rates(attitude.fig7_motion().body_rates(t))
     dt = np.full(len(t), TICK)
     rf, df = attitude.corrected_format(21, 16, 0), attitude.dt_format(18, 10)
-    theta = attitude.increments(fmt, rf, df, rates, dt)
 
-    def worst(c):
+    def worst(every):
+        # The model's compiled twin (tests/test_fastcore.py: the same words as the model).
+        c = fastcore.run_core(fmt, rf, df, FixedFormat(2, 14), rates, dt,
+                              renormalize_every=every)[0]
         m = fpmodel.decode(fmt, c).reshape(-1, 3, 3)
         return np.abs(m @ np.swapaxes(m, -1, -2) - np.eye(3)).max()
 
-    plain = worst(attitude.propagate(fmt, theta))
-    renormalised = worst(attitude.propagate(fmt, theta, renormalize_every=10))
+    plain, renormalised = worst(0), worst(10)
     assert renormalised < plain / 10 and renormalised < 20 * 2 ** -12
