@@ -2,10 +2,10 @@
 on it (paper, "Hardware Implementation": "a one million gate FPGA with a system clock operating
 at 50 MHz").
 
-Pins. The issue gives the clock (T9) and the RS-232 port (TXD R13, RXD T13). Digilent's
+Pins. The clock (T9) and the RS-232 port (TXD R13, RXD T13) were given. Digilent's
 Spartan-3 Starter Kit Board User Guide (UG130) could not be read here, so every other pin was
 checked against two independent third-party UCFs for the board (rev E), which agree with
-each other and with the issue's three pins:
+each other and with those three pins:
 - source 1, a public design's constraints (LJW2030, found by its line
   ``NET "led<0>" LOC = "K12"``): the LEDs, slide switches, buttons, the seven-segment
   display, and expansion connectors A2 and B1;

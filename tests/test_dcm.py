@@ -3,6 +3,8 @@ the Fig. 7-like motion with a bias, quantised like the GX1: the long runs in Ver
 emitted Verilog, their first updates in pysim too, which must agree in every matrix word, angle
 and cycle count."""
 
+from functools import cache
+
 import pytest
 
 from components import rejection, elaborated
@@ -14,6 +16,7 @@ from kit import (sensor_samples, model_run, run_engine, run_engine_verilated, RA
                  RATE_FRAC, DT_WIDTH, TIME_SCALE)
 from sim import attitude
 
+B, ANGLE = 9, FixedFormat(2, 14)
 RUNS = [
     ("paper", FloatFormat(6, 18), 1000, 0),
     ("paper", FloatFormat(6, 12, "truncate"), 1000, 0),
@@ -23,15 +26,20 @@ RUNS = [
     ("minimal", FloatFormat(6, 18), 200, 7),
 ]
 
+@cache
+def model_case(fmt, n, renormalize):
+    """The model's run of one case, ``(corrected, dt, c, angles)``, once per test process
+    (both architectures and both tests below read it; nothing writes to it)."""
+    rates, dt = sensor_samples(22.0, n, B)
+    return model_run(fmt, B, rates, dt, ANGLE, renormalize)
+
+
 def engine_case(architecture, fmt, n, renormalize):
     """The model's run and the engine for one case: ``(dut, corrected, dt, c, angles)``."""
-    b, angle = 9, FixedFormat(2, 14)
-    rates, dt = sensor_samples(22.0, n, b)
-    corrected, dt, c, angles = model_run(fmt, b, rates, dt, angle, renormalize)
-    dut = dcm_engine(fmt, architecture, angle=angle, renormalize=renormalize,
-                     rate_fixed=attitude.corrected_format(RATE_WIDTH, RATE_FRAC, b),
+    dut = dcm_engine(fmt, architecture, angle=ANGLE, renormalize=renormalize,
+                     rate_fixed=attitude.corrected_format(RATE_WIDTH, RATE_FRAC, B),
                      dt_fixed=attitude.dt_format(DT_WIDTH, TIME_SCALE))
-    return dut, corrected, dt, c, angles
+    return (dut, *model_case(fmt, n, renormalize))
 
 @pytest.mark.parametrize("architecture, fmt, n, renormalize", RUNS, ids=lambda v: str(v))
 def test_engine_begins_as_in_pysim(architecture, fmt, n, renormalize, verilator):
@@ -62,7 +70,7 @@ def test_engine_matches_the_model(architecture, fmt, n, renormalize, verilator):
     assert dut.latency.exact == (architecture == "paper")
     assert dut.renormalization_latency.exact == (architecture == "paper" or not renormalize)
     if dut.latency.exact:
-        assert set(plain) == {latency} and latency <= 100           # the issue's bound
+        assert set(plain) == {latency} and latency <= 100       # the paper DCM's cycle budget
         assert set(extra) <= {renormalization}
     else:
         assert max(plain) <= latency                # data-dependent, within the bounds
