@@ -22,8 +22,13 @@ equations, the fixed-point formats and the bit-accurate model; :mod:`sim.gains` 
 
 Hardware: one MULT18X18 and one accumulator run a 51-step program per sensor update from a
 ROM, on a 14-word register file in distributed RAM (the inputs, the lead states and the
-sticks' centre; results overwrite inputs already used). The inputs are loaded one word per
-cycle while the input waits on ``i`` (the sticks limited to their range as they pass); then
+sticks' centre; results overwrite inputs already used). A step takes several registered
+cycles, one per stage (fetch, operand read, product, accumulation, write), with no overlap
+between steps, so that no stage waits on another's combinational path and no step can see a
+result before it is written (the frame's 150 000 cycles leave ample time; in one cycle per
+step, ROM, register file, multiplier and accumulator were the system's critical path). The
+inputs are loaded one word per step while the input waits on ``i`` (the sticks limited to
+their range as they pass); then
 differences, products and the mixer's sums all go through the multiplier (a sum as products
 by one), with one rounding and saturation per result: the accumulator starts at half a unit,
 so the final shift rounds. Every gain alpha x 2**beta becomes the 17-bit constant
@@ -217,13 +222,19 @@ class ControlLaw(wiring.Component):
     def _word(self, name):
         return self._WORDS.index(self._ALIAS.get(name, name))
 
+    #: Cycles per step: a load is fetched, its input word selected, then limited and
+    #: written; a product is fetched, its operands read, multiplied, then accumulated.
+    LOAD_CYCLES, MAC_CYCLES = 3, 4
+
     @property
     def latency(self):
         """Cycles from the input's first cycle on ``i`` to its output on ``o``: one to see
-        it, one per step (the last load takes it) and one per result written."""
+        it, :attr:`LOAD_CYCLES` per load (the last one takes it), :attr:`MAC_CYCLES` per
+        product and one per result written."""
         program = self._program()
-        return 1 + len(program) + sum(1 for step in program
-                                      if isinstance(step, Mac) and step.write)
+        macs = [step for step in program if isinstance(step, Mac)]
+        return (1 + self.LOAD_CYCLES * (len(program) - len(macs))
+                + self.MAC_CYCLES * len(macs) + sum(1 for step in macs if step.write))
 
     def elaborate(self, platform):
         m = Module()
@@ -260,9 +271,10 @@ class ControlLaw(wiring.Component):
                                       init=init)
         pc = Signal(range(len(program)))
         fetch = rom.read_port(domain="comb")
-        step = fetch.data
         read = rf.read_port(domain="comb")
         write = rf.write_port()
+        # The step being run, registered: every stage below starts from a register.
+        step = Signal(rom_layout)
         m.d.comb += [fetch.addr.eq(pc), read.addr.eq(step.word), write.addr.eq(step.dst)]
 
         clear = Signal()
@@ -272,7 +284,6 @@ class ControlLaw(wiring.Component):
         # The inputs, by word, the sticks limited to their range as they are loaded.
         i = self.i.payload
         loaded = Signal(signed(STATE_BITS))
-        m.d.comb += loaded.eq(Array([i.roll, i.pitch, i.p, i.q, i.r, *i.sticks])[step.word])
         lo = Mux(step.clamp == 1, sticks.centre - sticks.half, sticks.low)
         hi = Mux(step.clamp == 1, sticks.centre + sticks.half, sticks.low + span)
         limited = Signal(signed(STATE_BITS))
@@ -287,14 +298,11 @@ class ControlLaw(wiring.Component):
         padded = constants + [0] * ((1 << width) - len(constants))
         table = Array([Const(sign * c, signed(STATE_BITS)) for sign in (1, -1)
                        for c in padded])
+        # The multiplier's operands and product, each a register (the MULT18X18 alone in
+        # its cycle).
         x = Signal(signed(STATE_BITS))
         k = Signal(signed(STATE_BITS))
         product = Signal(signed(2 * STATE_BITS))
-        m.d.comb += [
-            x.eq(Mux(step.old & clear, 0, read.data)),
-            k.eq(table[Cat(step.constant, step.negate)]),
-            product.eq(x * k),
-        ]
         # The accumulator starts at half a unit of its result, so that the shift that takes
         # the result rounds it half up.
         acc = Signal(signed(2 * STATE_BITS + 2))
@@ -317,19 +325,34 @@ class ControlLaw(wiring.Component):
             with m.State("IDLE"):
                 with m.If(self.i.valid):
                     m.d.sync += [pc.eq(0), saturated.eq(0), clear.eq(i.clear)]
-                    m.next = "STEP"
-            with m.State("STEP"):
+                    m.next = "FETCH"
+            with m.State("FETCH"):
+                m.d.sync += step.eq(fetch.data)
+                m.next = "OPERANDS"
+            with m.State("OPERANDS"):
+                m.d.sync += [
+                    loaded.eq(Array([i.roll, i.pitch, i.p, i.q, i.r, *i.sticks])[step.word]),
+                    x.eq(Mux(step.old & clear, 0, read.data)),
+                    k.eq(table[Cat(step.constant, step.negate)]),
+                ]
+                m.next = "MULTIPLY"
+            with m.State("MULTIPLY"):
                 with m.If(step.load):
                     # The input stays on i until its last word is loaded: then it is taken.
                     m.d.comb += [write.data.eq(load_value), write.en.eq(1),
                                  self.i.ready.eq(step.word == len(self._INPUTS) - 1)]
                     m.d.sync += pc.eq(pc + 1)
+                    m.next = "FETCH"
                 with m.Else():
-                    m.d.sync += acc.eq(Mux(step.first, start, acc) + product)
-                    with m.If(step.write):
-                        m.next = "WRITE"
-                    with m.Else():
-                        m.d.sync += pc.eq(pc + 1)
+                    m.d.sync += product.eq(x * k)
+                    m.next = "ACCUMULATE"
+            with m.State("ACCUMULATE"):
+                m.d.sync += acc.eq(Mux(step.first, start, acc) + product)
+                with m.If(step.write):
+                    m.next = "WRITE"
+                with m.Else():
+                    m.d.sync += pc.eq(pc + 1)
+                    m.next = "FETCH"
             with m.State("WRITE"):
                 m.d.sync += pc.eq(pc + 1)
                 with m.If(step.motor):
@@ -342,7 +365,7 @@ class ControlLaw(wiring.Component):
                     m.d.comb += [write.data.eq(law_value), write.en.eq(1)]
                     with m.If(law_sat):
                         m.d.sync += saturated.eq(1)
-                m.next = "STEP"
+                m.next = "FETCH"
                 with m.If(step.last):
                     m.next = "OUTPUT"
             with m.State("OUTPUT"):
