@@ -7,10 +7,10 @@ This module holds those units, parameterised by a :class:`~hdl.formats.FloatForm
 two implementations behind one signature where area and time trade:
 
 * the float adder: :class:`ParallelFloatAdd` (the paper's: barrel alignment, add, leading-zero
-  normalisation, a 3-stage pipeline) and :class:`IterativeFloatAdd` (minimal area: bit-serial,
+  normalisation, a 6-stage pipeline) and :class:`IterativeFloatAdd` (minimal area: bit-serial,
   one bit per cycle, at most ``6 (man_bits + 3) + 8`` cycles; the 150 000-cycle frame at
   50 MHz and 333 Hz leaves ample time), both :class:`FloatAddBase`;
-* :class:`FloatMul`, two stages, which at the default format uses exactly one MULT18X18;
+* :class:`FloatMul`, four stages, which at the default format uses exactly one MULT18X18;
 * the converters of signed fixed point (the rates in, the angles out), with the format's
   rounding, saturating: :class:`ParallelFixedToFloat` and :class:`IterativeFixedToFloat`
   (:class:`FixedToFloatBase`), :class:`ParallelFloatToFixed` and
@@ -35,7 +35,7 @@ a caller can count or react to them; the float-to-fixed converters have ``satura
 
 from dataclasses import dataclass
 
-from amaranth.hdl import Module, Signal, Const, Mux, Cat, signed
+from amaranth.hdl import Module, Signal, Const, Mux, Cat, Value, signed
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for
@@ -106,12 +106,17 @@ def _round_pack(m, fmt, result, *, sign, exp, mant, guard, sticky, zero):
         inc = Const(0)
     rounded = Signal(p + 1)
     exp_r = Signal(signed(len(exp) + 1))
+    # A carry out leaves 10...0: fraction 0, exponent + 1. It is told from the operands, and
+    # the range checks from ``exp`` and it, beside the incrementer rather than after it
+    # (its chain then the exponent's then the compare were a critical path).
+    carry = Signal()
     m.d.comb += [
         rounded.eq(mant + inc),
-        exp_r.eq(exp + rounded[p]),     # a carry out leaves 10...0: fraction 0, exponent + 1
+        carry.eq(inc & mant.all()),
+        exp_r.eq(exp + carry),
     ]
-    overflow = ~zero & (exp_r > fmt.max_exp)
-    underflow = ~zero & (exp_r < 1)
+    overflow = ~zero & Mux(carry, exp >= fmt.max_exp, exp > fmt.max_exp)
+    underflow = ~zero & Mux(carry, exp < 0, exp < 1)
     flush = zero | underflow
     m.d.comb += [
         result.overflow.eq(overflow),
@@ -185,30 +190,17 @@ class FloatAddBase(FloatOperation):
 
 
 class ParallelFloatAdd(FloatAddBase):
-    """The paper's float adder: operands ordered by magnitude and the smaller aligned by a
-    barrel shifter (cycle 1), the significands added (cycle 2), the sum normalised by a
-    leading-zero count and shifter and rounded (cycle 3): latency exactly 3, one operation per
-    cycle. Parameters and members as for :class:`FloatAddBase`.
+    """The paper's float adder: the operands compared by magnitude (cycle 1), ordered, their
+    exponent difference formed (cycle 2), the smaller aligned by a barrel shifter (cycle 3),
+    the significands added (cycle 4), the sum normalised by a leading-zero count and shifter
+    (cycle 5) and rounded (cycle 6): latency exactly 6, one operation per cycle. Parameters
+    and members as for :class:`FloatAddBase`.
     """
-    latency = Latency(3)
+    #: Six stages: with the comparison and the ordering in one, alignment and sum in one, or
+    #: normalisation and rounding in one, each was a critical path of the system
+    #: (``gyrostab fmax``).
+    latency = Latency(6)
     pipelined = True
-
-    def _order(self, m):
-        """Operands ordered by magnitude, ``|x| >= |y|``, and the effective operation."""
-        a, b = self.i.payload.a, self.i.payload.b
-        b_sign = b.sign ^ self.i.payload.sub
-        # Comparing {exp, frac} as an integer orders magnitudes (zeros have exp 0).
-        a_big = Cat(a.frac, a.exp) >= Cat(b.frac, b.exp)
-        x, y = Signal(self._fmt.layout), Signal(self._fmt.layout)
-        x_sign, y_sign = Signal(), Signal()
-        m.d.comb += [
-            x.eq(Mux(a_big, a, b)), x_sign.eq(Mux(a_big, a.sign, b_sign)),
-            y.eq(Mux(a_big, b, a)), y_sign.eq(Mux(a_big, b_sign, a.sign)),
-        ]
-        # An exact zero result is -0 only for (-0) + (-0) (IEEE 754).
-        zero_sign = a.sign & b_sign
-        return x, x_sign, y, y_sign, zero_sign
-
 
     def elaborate(self, platform):
         m = Module()
@@ -216,55 +208,84 @@ class ParallelFloatAdd(FloatAddBase):
         p = fmt.man_bits
         W = p + 3                       # significand, guard, round, sticky
         advance = stall_pipeline(m, self.i, self.o, latency=self.latency.cycles)
-        x, x_sign, y, y_sign, zero_sign = self._order(m)
-        _, x_exp, x_mant = _unpack(x)
-        _, y_exp, y_mant = _unpack(y)
 
-        # Stage 1: order, exponent difference (beyond W every bit of y is sticky).
-        s1_x, s1_y = Signal(p), Signal(p)
-        s1_exp = Signal(fmt.exp_bits)
-        s1_d = Signal(range(W + 1))
-        s1_sub, s1_sign, s1_zsign = Signal(), Signal(), Signal()
-        diff = x_exp - y_exp
-        # Stage 2: aligned sum; x >= y, so the difference is never negative.
-        s2_sum = Signal(W + 1)
-        s2_exp = Signal(fmt.exp_bits)
-        s2_sign, s2_zsign = Signal(), Signal()
-        # y * 2**W shifted by d; its top p + 2 bits are aligned with x's significand, guard and
-        # round bits, and everything below them ORs into the sticky bit.
-        y_wide = Cat(Const(0, W), s1_y) >> s1_d
-        y_al = Cat(_any(y_wide[:W - 2]), y_wide[W - 2:])
-        x_al = Cat(Const(0, 3), s1_x)
+        def stage(**values):
+            """Registers, by name, that load ``values`` as the pipeline advances."""
+            regs = [Signal(len(Value.cast(v)), name=name) for name, v in values.items()]
+            with m.If(advance):
+                m.d.sync += [r.eq(v) for r, v in zip(regs, values.values())]
+            return regs
+
+        # Stage 1: the operands, the effective sign of b, and which is larger. Comparing
+        # {exp, frac} as an integer orders magnitudes (zeros have exp 0).
+        a, b = self.i.payload.a, self.i.payload.b
+        b_sign = b.sign ^ self.i.payload.sub
+        a_big = Cat(a.frac, a.exp) >= Cat(b.frac, b.exp)
+        s1_a, s1_b = Signal(fmt.layout), Signal(fmt.layout)
         with m.If(advance):
-            m.d.sync += [
-                s1_x.eq(x_mant), s1_y.eq(y_mant), s1_exp.eq(x_exp),
-                s1_d.eq(Mux(diff > W, W, diff)),
-                s1_sub.eq(x_sign ^ y_sign), s1_sign.eq(x_sign), s1_zsign.eq(zero_sign),
-                s2_sum.eq(_add_sub(m, x_al, y_al, s1_sub)),
-                s2_exp.eq(s1_exp), s2_sign.eq(s1_sign), s2_zsign.eq(s1_zsign),
-            ]
+            m.d.sync += [s1_a.eq(a), s1_b.eq(b)]
+        # An exact zero result is -0 only for (-0) + (-0) (IEEE 754).
+        s1_a_sign, s1_b_sign, s1_big, s1_zsign = stage(
+            s1_a_sign=a.sign, s1_b_sign=b_sign, s1_big=a_big, s1_zsign=a.sign & b_sign)
 
-        # Stage 3: normalise, round, pack into the output register.
-        carry = s2_sum[W]
-        lz = _leading_zeros(m, s2_sum[:W])
+        # Stage 2: ordered, |x| >= |y|; the exponent difference (beyond W every bit of y is
+        # sticky).
+        x = Mux(s1_big, s1_a, s1_b)
+        y = Mux(s1_big, s1_b, s1_a)
+        x_sign = Mux(s1_big, s1_a_sign, s1_b_sign)
+        y_sign = Mux(s1_big, s1_b_sign, s1_a_sign)
+        x_exp = Mux(s1_big, s1_a.exp, s1_b.exp)
+        y_exp = Mux(s1_big, s1_b.exp, s1_a.exp)
+        x_word, y_word = Signal(fmt.layout), Signal(fmt.layout)
+        m.d.comb += [x_word.eq(x), y_word.eq(y)]
+        _, _, x_mant = _unpack(x_word)
+        _, _, y_mant = _unpack(y_word)
+        diff = Signal(fmt.exp_bits)
+        m.d.comb += diff.eq(x_exp - y_exp)
+        s2_x, s2_y = Signal(p), Signal(p)
+        s2_d = Signal(range(W + 1))
+        with m.If(advance):
+            m.d.sync += [s2_x.eq(x_mant), s2_y.eq(y_mant), s2_d.eq(Mux(diff > W, W, diff))]
+        s2_exp, s2_sub, s2_sign, s2_zsign = stage(
+            s2_exp=x_exp, s2_sub=x_sign ^ y_sign, s2_sign=x_sign, s2_zsign=s1_zsign)
+
+        # Stage 3: y aligned; x >= y, so the difference is never negative. y * 2**W shifted
+        # by d: its top p + 2 bits are aligned with x's significand, guard and round bits,
+        # and everything below them ORs into the sticky bit.
+        y_wide = Cat(Const(0, W), s2_y) >> s2_d
+        s3_x, s3_y, s3_exp, s3_sub, s3_sign, s3_zsign = stage(
+            s3_x=Cat(Const(0, 3), s2_x), s3_y=Cat(_any(y_wide[:W - 2]), y_wide[W - 2:]),
+            s3_exp=s2_exp, s3_sub=s2_sub, s3_sign=s2_sign, s3_zsign=s2_zsign)
+
+        # Stage 4: the sum.
+        s4_sum, s4_exp, s4_sign, s4_zsign = stage(
+            s4_sum=_add_sub(m, s3_x, s3_y, s3_sub), s4_exp=s3_exp, s4_sign=s3_sign,
+            s4_zsign=s3_zsign)
+
+        # Stage 5: normalise (leading-zero count and shift).
+        carry = s4_sum[W]
+        lz = _leading_zeros(m, s4_sum[:W])
         shifted = Signal(W)
-        m.d.comb += shifted.eq(s2_sum[:W] << lz)
+        m.d.comb += shifted.eq(s4_sum[:W] << lz)
         mant, guard, sticky = Signal(p), Signal(), Signal()
         exp = Signal(signed(fmt.exp_bits + 2))
-        zero = ~s2_sum.any()
-        with m.If(carry):
-            m.d.comb += [
-                mant.eq(s2_sum[4:]), guard.eq(s2_sum[3]), sticky.eq(s2_sum[:3].any()),
-                exp.eq(s2_exp + 1),
-            ]
-        with m.Else():
-            m.d.comb += [
-                mant.eq(shifted[3:]), guard.eq(shifted[2]), sticky.eq(shifted[:2].any()),
-                exp.eq(s2_exp - lz),
-            ]
+        zero, sign = Signal(), Signal()
+        with m.If(advance):
+            m.d.sync += [zero.eq(~s4_sum.any()), sign.eq(Mux(s4_sum.any(), s4_sign, s4_zsign))]
+            with m.If(carry):
+                m.d.sync += [
+                    mant.eq(s4_sum[4:]), guard.eq(s4_sum[3]), sticky.eq(s4_sum[:3].any()),
+                    exp.eq(s4_exp + 1),
+                ]
+            with m.Else():
+                m.d.sync += [
+                    mant.eq(shifted[3:]), guard.eq(shifted[2]), sticky.eq(shifted[:2].any()),
+                    exp.eq(s4_exp - lz),
+                ]
+        # Stage 6: round, pack into the output register.
         result = Signal(result_layout(fmt))
-        _round_pack(m, fmt, result, sign=Mux(zero, s2_zsign, s2_sign), exp=exp,
-                    mant=mant, guard=guard, sticky=sticky, zero=zero)
+        _round_pack(m, fmt, result, sign=sign, exp=exp, mant=mant, guard=guard,
+                    sticky=sticky, zero=zero)
         with m.If(advance):
             m.d.sync += self.o.payload.eq(result)
         return m
@@ -437,7 +458,7 @@ class IterativeFloatAdd(FloatAddBase):
 
 
 class FloatMul(FloatOperation):
-    """Float multiplier, ``o = round(a * b)``, latency 2, one operation per cycle.
+    """Float multiplier, ``o = round(a * b)``, latency 4, one operation per cycle.
 
     The significand product is formed as
     ``(2**f + a)(2**f + b) = 2**(2f) + 2**f (a + b) + a b`` for ``f = man_bits - 1`` fraction
@@ -454,9 +475,9 @@ class FloatMul(FloatOperation):
     i : ``In(stream.Signature(operands_layout(fmt)))`` (``sub`` is ignored)
     o : ``Out(stream.Signature(result_layout(fmt)))``
     """
-    #: Two stages: the product, then normalisation and rounding (one stage was the paper
-    #: configuration's critical path, see ``gyrostab fmax``).
-    latency = Latency(2)
+    #: Four stages: the operands, the product, the normalisation, the rounding (with any
+    #: two in one, they were a critical path of the paper configuration, ``gyrostab fmax``).
+    latency = Latency(4)
     pipelined = True
 
 
@@ -465,9 +486,12 @@ class FloatMul(FloatOperation):
         fmt = self._fmt
         p, f = fmt.man_bits, fmt.frac_bits
         advance = stall_pipeline(m, self.i, self.o, latency=self.latency.cycles)
-        a, b = self.i.payload.a, self.i.payload.b
-
-        # Stage 1: the f x f product (the MULT18X18) and the operands' other terms.
+        # Stage 1: the operands, registered: the MULT18X18 then starts its cycle at a
+        # register (behind a caller's operand multiplexers it was a critical path).
+        a, b = Signal(fmt.layout), Signal(fmt.layout)
+        with m.If(advance):
+            m.d.sync += [a.eq(self.i.payload.a), b.eq(self.i.payload.b)]
+        # Stage 2: the f x f product (the MULT18X18) and the operands' other terms.
         ab = Signal(2 * f)
         frac_sum = Signal(f + 1)
         exp_sum = Signal(signed(fmt.exp_bits + 2))
@@ -478,23 +502,26 @@ class FloatMul(FloatOperation):
                 exp_sum.eq(a.exp + b.exp - fmt.bias), sign.eq(a.sign ^ b.sign),
                 zero.eq((a.exp == 0) | (b.exp == 0)),
             ]
-        # Stage 2: the product's top bits, normalisation by at most one place, rounding.
+        # Stage 3: the product's top bits, normalisation by at most one place.
         high = Signal(p + 1)            # bits 2f .. f of the product, up to 2p - 1
         m.d.comb += high.eq((1 << f) + frac_sum + ab[f:])
         product = Cat(ab[:f], high)     # 2p bits, in [2**(2f), 2**(2f + 2))
         top = product[2 * p - 1]
         mant, guard, sticky = Signal(p), Signal(), Signal()
-        with m.If(top):
-            m.d.comb += [mant.eq(product[p:]), guard.eq(product[p - 1]),
-                         sticky.eq(_any(product[:p - 1]))]
-        with m.Else():
-            m.d.comb += [mant.eq(product[p - 1:2 * p - 1]), guard.eq(product[p - 2]),
-                         sticky.eq(_any(product[:p - 2]))]
         exp = Signal(signed(fmt.exp_bits + 2))
-        m.d.comb += exp.eq(exp_sum + top)
+        s2_sign, s2_zero = Signal(), Signal()
+        with m.If(advance):
+            m.d.sync += [exp.eq(exp_sum + top), s2_sign.eq(sign), s2_zero.eq(zero)]
+            with m.If(top):
+                m.d.sync += [mant.eq(product[p:]), guard.eq(product[p - 1]),
+                             sticky.eq(_any(product[:p - 1]))]
+            with m.Else():
+                m.d.sync += [mant.eq(product[p - 1:2 * p - 1]), guard.eq(product[p - 2]),
+                             sticky.eq(_any(product[:p - 2]))]
+        # Stage 4: rounding, packed into the output register.
         result = Signal(result_layout(fmt))
-        _round_pack(m, fmt, result, sign=sign, exp=exp, mant=mant, guard=guard,
-                    sticky=sticky, zero=zero)
+        _round_pack(m, fmt, result, sign=s2_sign, exp=exp, mant=mant, guard=guard,
+                    sticky=sticky, zero=s2_zero)
         with m.If(advance):
             m.d.sync += self.o.payload.eq(result)
         return m
@@ -566,26 +593,32 @@ class FixedToFloatBase(wiring.Component):
 
 class ParallelFixedToFloat(FixedToFloatBase):
     """Fixed-to-float converter normalising with a leading-zero count and a barrel shifter:
-    latency exactly 2 (the count, then the shift and the rounding), one conversion per cycle.
-    Parameters and members as for :class:`FixedToFloatBase`.
+    latency exactly 4 (the magnitude, its leading zeros, the shift, the rounding), one
+    conversion per cycle. Parameters and members as for :class:`FixedToFloatBase`.
     """
-    latency = Latency(2)
+    #: Four stages: in two (magnitude and count, then shift and rounding) each was a critical
+    #: path of the system (``gyrostab fmax``).
+    latency = Latency(4)
     pipelined = True
 
     def elaborate(self, platform):
         m = Module()
         n = self._fixed.width
         mag, norm = self._magnitude(m)
-        # Two stages: the magnitude and its leading zeros, then the shift and the rounding (in
-        # one stage, the whole chain was the system's critical path).
         advance = stall_pipeline(m, self.i, self.o, latency=self.latency.cycles)
         s1_mag, s1_sign = Signal(n), Signal()
-        s1_lz = Signal(range(n + 1))
-        lz = _leading_zeros(m, mag)
+        s2_mag, s2_sign = Signal(n), Signal()
+        s2_lz = Signal(range(n + 1))
+        s3_lz, s3_sign, s3_zero = Signal.like(s2_lz), Signal(), Signal()
+        lz = _leading_zeros(m, s1_mag)
         with m.If(advance):
-            m.d.sync += [s1_mag.eq(mag), s1_sign.eq(self.i.payload < 0), s1_lz.eq(lz)]
-        m.d.comb += norm.eq((s1_mag << s1_lz) << (len(norm) - n))
-        result = self._round(m, norm, s1_lz, sign=s1_sign, zero=s1_mag == 0)
+            m.d.sync += [
+                s1_mag.eq(mag), s1_sign.eq(self.i.payload < 0),
+                s2_mag.eq(s1_mag), s2_sign.eq(s1_sign), s2_lz.eq(lz),
+                norm.eq((s2_mag << s2_lz) << (len(norm) - n)),
+                s3_lz.eq(s2_lz), s3_sign.eq(s2_sign), s3_zero.eq(s2_mag == 0),
+            ]
+        result = self._round(m, norm, s3_lz, sign=s3_sign, zero=s3_zero)
         with m.If(advance):
             m.d.sync += self.o.payload.eq(result)
         return m
@@ -675,13 +708,13 @@ class FloatToFixedBase(wiring.Component):
     def fmt(self):
         return self._fmt
 
-    def _alignment(self, m):
-        """``(sign, mant, shift, too_big, wide)``: the input's sign and significand, the left
-        shift that aligns the significand for rounding unless the value is ``too_big`` for the
-        fixed range, and a register for the aligned significand."""
+    def _alignment(self, m, word=None):
+        """``(sign, mant, shift, too_big, wide)``: the sign and significand of the input (or
+        of ``word``), the left shift that aligns the significand for rounding unless the value
+        is ``too_big`` for the fixed range, and a register for the aligned significand."""
         fmt, fixed = self._fmt, self._fixed
         p, n = fmt.man_bits, fixed.width
-        sign, exp, mant = _unpack(self.i.payload)
+        sign, exp, mant = _unpack(self.i.payload if word is None else word)
         # value * 2**frac_bits = mant * 2**s with s = exp - bias - (p-1) + frac_bits. The
         # product mant << (s + p + 1) holds the integer part above p + 1 fraction places;
         # below s = -(p+1) everything rounds to zero, above s = n - p everything saturates.
@@ -703,30 +736,49 @@ class FloatToFixedBase(wiring.Component):
             inc = guard & (sticky | q[0])
         else:
             inc = Const(0)
-        q_r = Signal(n + 2)
-        m.d.comb += q_r.eq(q + inc)
-        limit = Mux(sign, 1 << (n - 1), (1 << (n - 1)) - 1)
-        saturated = too_big | (q_r > limit)
-        mag = Mux(saturated, limit, q_r)
-        m.d.comb += [result.value.eq(Mux(sign, -mag, mag)), result.saturated.eq(saturated)]
+        # The rounded magnitude q + inc saturates above 2**(n-1) - 1 (positive) or 2**(n-1)
+        # (negative); both tests read q and inc, beside the one carry chain that forms
+        # +-(q + inc) = (q ^ sign) + (inc ^ sign) (a rounding, a comparison and a negation
+        # one after the other were a critical path).
+        high, low = q[n - 1:], q[:n - 1]
+        over_pos = high.any() | (low.all() & inc)
+        over_neg = q[n:].any() | (q[n - 1] & (low.any() | inc))
+        saturated = too_big | Mux(sign, over_neg, over_pos)
+        value = Signal(signed(n))
+        m.d.comb += value.eq((q[:n] ^ sign.replicate(n)) + (inc ^ sign))
+        limit = Mux(sign, Const(-(1 << (n - 1)), signed(n)), Const((1 << (n - 1)) - 1, signed(n)))
+        m.d.comb += [result.value.eq(Mux(saturated, limit, value)),
+                     result.saturated.eq(saturated)]
         return result
 
 
 class ParallelFloatToFixed(FloatToFixedBase):
     """Float-to-fixed converter aligning the significand with a barrel shifter: latency
-    exactly 2 (the alignment, then the rounding and saturation), one conversion per cycle.
-    Parameters and members as for :class:`FloatToFixedBase`.
+    exactly 4 (the input, the shift amount, the alignment, then the rounding and saturation),
+    one conversion per cycle. Parameters and members as for :class:`FloatToFixedBase`.
     """
-    latency = Latency(2)
+    #: Four stages: the shift amount and the shift in one, then the caller's operand
+    #: multiplexer and the shift amount in one, were the paper configuration's critical path
+    #: (``gyrostab fmax``).
+    latency = Latency(4)
     pipelined = True
 
     def elaborate(self, platform):
         m = Module()
-        sign, mant, shift, too_big, wide = self._alignment(m)
-        out_sign, out_big = Signal(), Signal()
         advance = stall_pipeline(m, self.i, self.o, latency=self.latency.cycles)
+        word = Signal(self._fmt.layout)
         with m.If(advance):
-            m.d.sync += [wide.eq(mant << shift), out_sign.eq(sign), out_big.eq(too_big)]
+            m.d.sync += word.eq(self.i.payload)
+        sign, mant, shift, too_big, wide = self._alignment(m, word)
+        s1_mant = Signal.like(mant)
+        s1_shift = Signal(range(self._fixed.width + 2))
+        s1_sign, s1_big = Signal(), Signal()
+        out_sign, out_big = Signal(), Signal()
+        with m.If(advance):
+            m.d.sync += [s1_mant.eq(mant), s1_shift.eq(shift), s1_sign.eq(sign),
+                         s1_big.eq(too_big),
+                         wide.eq(s1_mant << s1_shift), out_sign.eq(s1_sign),
+                         out_big.eq(s1_big)]
         result = self._round_saturate(m, wide, out_sign, out_big)
         with m.If(advance):
             m.d.sync += self.o.payload.eq(result)

@@ -67,8 +67,8 @@ def test_add_matches_model(fmt, arch, request):
     want = pack_results(fmt, *model_add(fmt, a, b, sub))
     first, count = _mismatches(run.outputs, want, a, b)
     assert count == 0, f"{count} mismatches, first: {first}"
-    if dut.latency.exact:
-        assert set(run.latencies) == {dut.latency.cycles}
+    if dut.latency.exact:       # compare, order, align, add, normalise, round
+        assert set(run.latencies) == {dut.latency.cycles} == {6}
     else:
         assert fmt.man_bits + 6 <= min(run.latencies) <= max(run.latencies) <= dut.latency.cycles
 
@@ -81,7 +81,8 @@ def test_mul_matches_model(fmt):
     want = pack_results(fmt, *fpmodel.mul(fmt, a, b, flags=True))
     first, count = _mismatches(run.outputs, want, a, b)
     assert count == 0, f"{count} mismatches, first: {first}"
-    assert set(run.latencies) == {dut.latency.cycles} == {2} and dut.latency.exact
+    # The operands, the product, the normalisation, the rounding.
+    assert set(run.latencies) == {dut.latency.cycles} == {4} and dut.latency.exact
 
 
 def test_iterative_latency_table():
@@ -169,7 +170,8 @@ def test_fixed_to_float_matches_model(fmt, fixed):
     want = pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
     first, count = _mismatches(run.outputs, want, ints, ints)
     assert count == 0, f"{count} mismatches, first: {first}"
-    assert set(run.latencies) == {dut.latency.cycles} == {2} and dut.latency.exact
+    # The magnitude, its leading zeros, the shift, the rounding.
+    assert set(run.latencies) == {dut.latency.cycles} == {4} and dut.latency.exact
 
 
 @pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
@@ -211,8 +213,8 @@ def test_float_to_fixed_matches_model(fmt, fixed, arch):
     assert count == 0, f"{count} mismatches, first: {first}"
     # Saturation must have been exercised wherever the float range exceeds the fixed one.
     assert saturated.any() == (fmt.max_value > fixed.max_int / 2 ** fixed.frac_bits)
-    if dut.latency.exact:
-        assert set(run.latencies) == {dut.latency.cycles} == {2}
+    if dut.latency.exact:       # the input, the shift amount, the alignment, the rounding
+        assert set(run.latencies) == {dut.latency.cycles} == {4}
     else:
         # The alignment from the exponent field alone, one place per cycle, plus 2.
         exp = (words.astype(np.int64) >> fmt.frac_bits) & fmt.max_exp
@@ -222,7 +224,7 @@ def test_float_to_fixed_matches_model(fmt, fixed, arch):
 
 
 def test_parallel_converters_under_backpressure():
-    """The two-stage converters stall as a whole: with gaps and a slow sink, no result is
+    """The pipelined converters stall as a whole: with gaps and a slow sink, no result is
     lost, duplicated or reordered."""
     fmt, fixed = FloatFormat(6, 18), FixedFormat(4, 28)
     rng = np.random.default_rng(31)
@@ -255,7 +257,7 @@ def test_implementations_share_a_signature(implementations, args):
 
 def test_latency_prints_exact_or_bound():
     fmt = FloatFormat(6, 18)
-    assert elaborated(ParallelFloatAdd(fmt)).latency == Latency(3)
+    assert elaborated(ParallelFloatAdd(fmt)).latency == Latency(6)
     assert elaborated(IterativeFloatAdd(fmt)).latency == Latency(6 * 21 + 8, exact=False)
     assert (str(Latency(3)), str(Latency(134, exact=False))) == ("3", "<= 134")
 
