@@ -23,7 +23,8 @@ equations, the fixed-point formats and the bit-accurate model; :mod:`sim.gains` 
 Hardware: one MULT18X18 and one accumulator run a 51-step program per sensor update from a
 ROM, on a 14-word register file in distributed RAM (the inputs, the lead states and the
 sticks' centre; results overwrite inputs already used). A step takes several registered
-cycles, one per stage (fetch, operand read, product, accumulation, write), with no overlap
+cycles, one per stage (fetch, operand read, product, accumulation, write; for a load: fetch,
+selection, limit, write), with no overlap
 between steps, so that no stage waits on another's combinational path and no step can see a
 result before it is written (the frame's 150 000 cycles leave ample time; in one cycle per
 step, ROM, register file, multiplier and accumulator were the system's critical path). The
@@ -222,9 +223,9 @@ class ControlLaw(wiring.Component):
     def _word(self, name):
         return self._WORDS.index(self._ALIAS.get(name, name))
 
-    #: Cycles per step: a load is fetched, its input word selected, then limited and
+    #: Cycles per step: a load is fetched, its input word selected, limited, then offset and
     #: written; a product is fetched, its operands read, multiplied, then accumulated.
-    LOAD_CYCLES, MAC_CYCLES = 3, 4
+    LOAD_CYCLES, MAC_CYCLES = 4, 4
 
     @property
     def latency(self):
@@ -286,9 +287,8 @@ class ControlLaw(wiring.Component):
         loaded = Signal(signed(STATE_BITS))
         lo = Mux(step.clamp == 1, sticks.centre - sticks.half, sticks.low)
         hi = Mux(step.clamp == 1, sticks.centre + sticks.half, sticks.low + span)
+        # Limited in one cycle, offset and written in the next.
         limited = Signal(signed(STATE_BITS))
-        m.d.comb += limited.eq(Mux((step.clamp != 0) & (loaded < lo), lo,
-                                   Mux((step.clamp != 0) & (loaded > hi), hi, loaded)))
         load_value = Mux(step.clamp == 2, (limited - sticks.low) << fr, limited)
 
         # The constants and their negations: a subtraction is a product by -k, so that the
@@ -338,14 +338,19 @@ class ControlLaw(wiring.Component):
                 m.next = "MULTIPLY"
             with m.State("MULTIPLY"):
                 with m.If(step.load):
-                    # The input stays on i until its last word is loaded: then it is taken.
-                    m.d.comb += [write.data.eq(load_value), write.en.eq(1),
-                                 self.i.ready.eq(step.word == len(self._INPUTS) - 1)]
-                    m.d.sync += pc.eq(pc + 1)
-                    m.next = "FETCH"
+                    m.d.sync += limited.eq(
+                        Mux((step.clamp != 0) & (loaded < lo), lo,
+                            Mux((step.clamp != 0) & (loaded > hi), hi, loaded)))
+                    m.next = "LOAD"
                 with m.Else():
                     m.d.sync += product.eq(x * k)
                     m.next = "ACCUMULATE"
+            with m.State("LOAD"):
+                # The input stays on i until its last word is loaded: then it is taken.
+                m.d.comb += [write.data.eq(load_value), write.en.eq(1),
+                             self.i.ready.eq(step.word == len(self._INPUTS) - 1)]
+                m.d.sync += pc.eq(pc + 1)
+                m.next = "FETCH"
             with m.State("ACCUMULATE"):
                 m.d.sync += acc.eq(Mux(step.first, start, acc) + product)
                 with m.If(step.write):

@@ -23,9 +23,9 @@ carried out sequentially using the same hardware". The three products of a dot p
 once on three float multipliers (which also form the increments), the two additions one after
 the other on one pipelined float adder. The matrix sits in registers; the engine always works
 on the first row and, when a row is done, rotates the rows up and puts the new row last, so
-that no operand needs a row multiplexer. Exactly 97 cycles per update. With ``renormalize``
-the same units run the steps of :data:`PAPER_RENORMALIZATION` after every N-th update, 126
-cycles more.
+that no operand needs a row multiplexer. Exactly 175 cycles per update (the units pipelined
+for 100 MHz: :attr:`PaperDCMEngine.latency`). With ``renormalize`` the same units run the
+steps of :data:`PAPER_RENORMALIZATION` after every N-th update, 216 cycles more.
 
 :class:`MinimalDCMEngine` (``"minimal"``) trades time for area: one float multiplier, the
 iterative float adder and converters, and the matrix, increments and temporaries in a 16-word
@@ -275,6 +275,7 @@ class DCMEngineBase(wiring.Component):
         self._cvt = self._TO_FLOAT(rate_fixed, fmt)
         self._add = self._ADD(fmt)
         self._to_fixed = self._TO_FIXED(fmt, angle)
+        self._mul_latency = FloatMul.latency_for(fmt)
         super().__init__(self._members())
 
     def _members(self):
@@ -348,7 +349,7 @@ class PaperDCMEngine(DCMEngineBase):
         for the increments; per element of the nine, an issue cycle, the multipliers' latency
         and two sums; 3 plus the converter's latency for the angles; 1 to show them.
         tests/test_dcm.py measures it."""
-        mul, add = FloatMul.latency.cycles, self._add.latency.cycles
+        mul, add = self._mul_latency.cycles, self._add.latency.cycles
         cvt, to_fixed = self._cvt.latency.cycles, self._to_fixed.latency.cycles
         return Latency(1 + (4 + cvt) + (1 + mul) + 9 * (1 + mul + 2 * add) + (3 + to_fixed)
                        + 1)
@@ -359,7 +360,7 @@ class PaperDCMEngine(DCMEngineBase):
         without ``renormalize``): each step issues in one cycle and waits for its unit."""
         if not self._renormalize:
             return Latency(0)
-        unit = {"mul": FloatMul.latency.cycles, "mov": 0, "add": self._add.latency.cycles}
+        unit = {"mul": self._mul_latency.cycles, "mov": 0, "add": self._add.latency.cycles}
         return Latency(sum(1 + unit.get(kind, unit["add"])
                            for kind, *_ in PAPER_RENORMALIZATION))
 
@@ -619,14 +620,18 @@ class MinimalDCMEngine(DCMEngineBase):
             return Latency(0)
         return Latency(self._program_cycles(_renormalization()), exact=False)
 
+    #: Cycles of every instruction besides its issue and its unit's: its fetch and its
+    #: operands' read.
+    FETCH_CYCLES = 2
+
     def _program_cycles(self, program):
-        # Every instruction: its issue cycle, and its unit's cycles (MOV and CONST write as
-        # they issue).
+        # Every instruction: its fetch and read, its issue cycle, and its unit's cycles (MOV
+        # and CONST write as they issue).
         add, cvt = self._add.latency.cycles, self._cvt.latency.cycles
-        unit = {Op.MUL: FloatMul.latency.cycles, Op.MOV: 0, Op.CONST: 0,
+        unit = {Op.MUL: self._mul_latency.cycles, Op.MOV: 0, Op.CONST: 0,
                 Op.ADD: add, Op.SUB: add, Op.CVT_DT: cvt, Op.CVT_RATE: cvt,
                 Op.ANGLE: self._to_fixed.latency.cycles}
-        return sum(1 + unit[op] for op, *_ in program)
+        return sum(self.FETCH_CYCLES + 1 + unit[op] for op, *_ in program)
 
     def elaborate(self, platform):
         m = Module()
@@ -643,6 +648,10 @@ class MinimalDCMEngine(DCMEngineBase):
         read_a = rf.read_port(domain="comb")
         read_b = rf.read_port(domain="comb")
         write = rf.write_port()
+        # The instruction and its operands, each fetched into a register in a cycle of its
+        # own (ROM, register file and a unit's first stage in one cycle were the minimal
+        # configuration's critical path).
+        ins = Signal(INSTRUCTION)
 
         m.submodules.cvt = cvt = self._cvt
         m.submodules.mul = mul = FloatMul(fmt)
@@ -650,19 +659,17 @@ class MinimalDCMEngine(DCMEngineBase):
         m.submodules.to_fixed = to_fixed = self._to_fixed
 
         pc = Signal(range(len(words)))
-        ins = fetch.data
         rates = [Signal(signed(self._rate_fixed.width), name=f"rate{k}") for k in range(3)]
         dt = Signal(self._dt_fixed.width - 1)
         angles = [Signal(signed(self._angle.width), name=n) for n in ("roll", "pitch", "yaw")]
         saturated = Signal()
-        a = Signal(fmt.width)
+        a, b = Signal(fmt.width), Signal(fmt.width)
         m.d.comb += [
             fetch.addr.eq(pc), read_a.addr.eq(ins.a), read_b.addr.eq(ins.b),
-            a.eq(read_a.data ^ Mux(ins.neg, sign_bit, 0)),
             write.addr.eq(ins.dst),
             cvt.i.payload.eq(Mux(ins.op == Op.CVT_DT, self._dt_input(dt), Array(rates)[ins.k])),
-            mul.i.payload.a.eq(a), mul.i.payload.b.eq(read_b.data),
-            add.i.payload.a.eq(a), add.i.payload.b.eq(read_b.data),
+            mul.i.payload.a.eq(a), mul.i.payload.b.eq(b),
+            add.i.payload.a.eq(a), add.i.payload.b.eq(b),
             add.i.payload.sub.eq(ins.op == Op.SUB),
             to_fixed.i.payload.eq(a),
         ]
@@ -686,7 +693,7 @@ class MinimalDCMEngine(DCMEngineBase):
             with m.If(ins.last):
                 m.next = "OUTPUT"
             with m.Else():
-                m.next = "ISSUE"
+                m.next = "FETCH"
 
         with m.FSM():
             with m.State("IDLE"):
@@ -694,7 +701,13 @@ class MinimalDCMEngine(DCMEngineBase):
                 with m.If(self.i.valid):
                     m.d.sync += [r.eq(self.i.payload.rates[k]) for k, r in enumerate(rates)]
                     m.d.sync += [dt.eq(self.i.payload.dt), pc.eq(0)]
-                    m.next = "ISSUE"
+                    m.next = "FETCH"
+            with m.State("FETCH"):
+                m.d.sync += ins.eq(fetch.data)
+                m.next = "READ"
+            with m.State("READ"):
+                m.d.sync += [a.eq(read_a.data ^ Mux(ins.neg, sign_bit, 0)), b.eq(read_b.data)]
+                m.next = "ISSUE"
             with m.State("ISSUE"):
                 with m.If(ins.op == Op.MOV):
                     m.d.comb += [write.data.eq(a), write.en.eq(1)]

@@ -458,13 +458,16 @@ class IterativeFloatAdd(FloatAddBase):
 
 
 class FloatMul(FloatOperation):
-    """Float multiplier, ``o = round(a * b)``, latency 4, one operation per cycle.
+    """Float multiplier, ``o = round(a * b)``, latency 4 (5 above an 18-bit mantissa), one
+    operation per cycle.
 
     The significand product is formed as
     ``(2**f + a)(2**f + b) = 2**(2f) + 2**f (a + b) + a b`` for ``f = man_bits - 1`` fraction
     bits: only the ``f x f`` product ``a b`` needs a multiplier, so at the default 18-bit
     mantissa one MULT18X18 (a signed 18 x 18 block, i.e. 17 x 17 unsigned) suffices, as in the
-    paper's Table 3. The low ``f`` bits of ``a b`` only feed the sticky bit.
+    paper's Table 3. The low ``f`` bits of ``a b`` only feed the sticky bit. Above 17 fraction
+    bits, ``a b`` is formed from partial products (the low 17 bits of each operand times the
+    low 17 of the other on the MULT18X18, the rest beside it) summed in a stage of its own.
 
     Parameters
     ----------
@@ -475,11 +478,48 @@ class FloatMul(FloatOperation):
     i : ``In(stream.Signature(operands_layout(fmt)))`` (``sub`` is ignored)
     o : ``Out(stream.Signature(result_layout(fmt)))``
     """
-    #: Four stages: the operands, the product, the normalisation, the rounding (with any
-    #: two in one, they were a critical path of the paper configuration, ``gyrostab fmax``).
-    latency = Latency(4)
     pipelined = True
+    #: The unsigned operand width of a MULT18X18.
+    SPLIT = 17
 
+    @classmethod
+    def latency_for(cls, fmt):
+        """The :attr:`latency` of a multiplier of ``fmt``. Four stages: the operands, the
+        product, the normalisation, the rounding (with any two in one, they were a critical
+        path of the paper configuration, ``gyrostab fmax``); above :attr:`SPLIT` fraction
+        bits, the partial products' sum between the product and the normalisation (the 7/20
+        format's critical path otherwise)."""
+        return Latency(4 if fmt.frac_bits <= cls.SPLIT else 5)
+
+    @property
+    def latency(self):
+        return self.latency_for(self._fmt)
+
+    def _product(self, m, advance, x, y):
+        """``x * y`` (``f`` bits each) in a register, one stage after ``x`` and ``y``, or two
+        when they are wider than a MULT18X18 takes."""
+        f, k = len(x), self.SPLIT
+        ab = Signal(2 * f)
+        if f <= k:
+            with m.If(advance):
+                m.d.sync += ab.eq(x * y)
+            return ab
+        low, cross_x, cross_y = Signal(2 * k), Signal(f), Signal(f)
+        high = Signal(2 * (f - k))
+        with m.If(advance):
+            m.d.sync += [low.eq(x[:k] * y[:k]), cross_x.eq(x[k:] * y[:k]),
+                         cross_y.eq(x[:k] * y[k:]), high.eq(x[k:] * y[k:])]
+            m.d.sync += ab.eq(Cat(low, high) + ((cross_x + cross_y) << k))
+        return ab
+
+    def _delay(self, m, advance, value):
+        """``value`` after the partial products' stage, if there is one."""
+        if self._fmt.frac_bits <= self.SPLIT:
+            return value
+        delayed = Signal.like(value)
+        with m.If(advance):
+            m.d.sync += delayed.eq(value)
+        return delayed
 
     def elaborate(self, platform):
         m = Module()
@@ -492,16 +532,18 @@ class FloatMul(FloatOperation):
         with m.If(advance):
             m.d.sync += [a.eq(self.i.payload.a), b.eq(self.i.payload.b)]
         # Stage 2: the f x f product (the MULT18X18) and the operands' other terms.
-        ab = Signal(2 * f)
+        ab = self._product(m, advance, a.frac, b.frac)
         frac_sum = Signal(f + 1)
         exp_sum = Signal(signed(fmt.exp_bits + 2))
         sign, zero = Signal(), Signal()
         with m.If(advance):
             m.d.sync += [
-                ab.eq(a.frac * b.frac), frac_sum.eq(a.frac + b.frac),
+                frac_sum.eq(a.frac + b.frac),
                 exp_sum.eq(a.exp + b.exp - fmt.bias), sign.eq(a.sign ^ b.sign),
                 zero.eq((a.exp == 0) | (b.exp == 0)),
             ]
+        frac_sum, exp_sum, sign, zero = (self._delay(m, advance, v)
+                                         for v in (frac_sum, exp_sum, sign, zero))
         # Stage 3: the product's top bits, normalisation by at most one place.
         high = Signal(p + 1)            # bits 2f .. f of the product, up to 2p - 1
         m.d.comb += high.eq((1 << f) + frac_sum + ab[f:])
@@ -626,16 +668,16 @@ class ParallelFixedToFloat(FixedToFloatBase):
 
 class IterativeFixedToFloat(FixedToFloatBase):
     """Fixed-to-float converter of minimal area: it shifts the magnitude left one place per
-    cycle until its leading one is at the top. Latency ``lz + 2`` for a value with ``lz``
-    leading zeros in ``fixed.width`` bits (2 for zero); :attr:`latency` is the bound
-    ``fixed.width + 1``. One conversion at a time. Parameters and members as for
-    :class:`FixedToFloatBase`.
+    cycle until its leading one is at the top, then rounds into an output register. Latency
+    ``lz + 3`` for a value with ``lz`` leading zeros in ``fixed.width`` bits (3 for zero);
+    :attr:`latency` is the bound ``fixed.width + 2``. One conversion at a time. Parameters
+    and members as for :class:`FixedToFloatBase`.
     """
     pipelined = False
 
     @property
     def latency(self):
-        return Latency(self._fixed.width + 1, exact=False)
+        return Latency(self._fixed.width + 2, exact=False)
 
     def elaborate(self, platform):
         m = Module()
@@ -654,11 +696,17 @@ class IterativeFixedToFloat(FixedToFloatBase):
                     m.next = "SHIFT"
             with m.State("SHIFT"):
                 with m.If(zero | norm[top - 1]):
-                    m.next = "DONE"
+                    m.next = "ROUND"
                 with m.Else():
                     m.d.sync += [norm.eq(norm << 1), shifts.eq(shifts + 1)]
+            with m.State("ROUND"):
+                # A register after the rounding: from the shift count through the exponent
+                # and the rounding into a caller's register file was the minimal
+                # configuration's critical path.
+                m.d.sync += self.o.payload.eq(result)
+                m.next = "DONE"
             with m.State("DONE"):
-                m.d.comb += [self.o.valid.eq(1), self.o.payload.eq(result)]
+                m.d.comb += self.o.valid.eq(1)
                 with m.If(self.o.ready):
                     m.next = "IDLE"
         return m

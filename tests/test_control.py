@@ -63,10 +63,10 @@ def test_law_matches_the_model(gains, span):
 
 def test_latency_is_well_inside_the_frame():
     dut = ControlLaw(GAIN_SETS["lead"], STICKS[50_000])
-    # One to see the input; 9 loads of 3 cycles (fetch, select, write), 42 products of 4
-    # (fetch, read, multiply, accumulate) and 18 results written; 3 ms at 50 MHz is
+    # One to see the input; 9 loads of 4 cycles (fetch, select, limit, write), 42 products
+    # of 4 (fetch, read, multiply, accumulate) and 18 results written; 3 ms at 50 MHz is
     # 150 000 cycles.
-    assert dut.latency == 1 + 9 * 3 + 42 * 4 + 18 and dut.latency < 150_000 // 500
+    assert dut.latency == 1 + 9 * 4 + 42 * 4 + 18 and dut.latency < 150_000 // 500
 
 
 def test_stick_mapping_of_the_drift_budget():

@@ -81,8 +81,10 @@ def test_mul_matches_model(fmt):
     want = pack_results(fmt, *fpmodel.mul(fmt, a, b, flags=True))
     first, count = _mismatches(run.outputs, want, a, b)
     assert count == 0, f"{count} mismatches, first: {first}"
-    # The operands, the product, the normalisation, the rounding.
-    assert set(run.latencies) == {dut.latency.cycles} == {4} and dut.latency.exact
+    # The operands, the product, the normalisation, the rounding; above 17 fraction bits
+    # (binary32's 23) the partial products' sum besides.
+    stages = 4 if fmt.frac_bits <= 17 else 5
+    assert set(run.latencies) == {dut.latency.cycles} == {stages} and dut.latency.exact
 
 
 def test_iterative_latency_table():
@@ -184,10 +186,11 @@ def test_iterative_fixed_to_float_matches_model(fmt, fixed):
     want = pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
     first, count = _mismatches(run.outputs, want, ints, ints)
     assert count == 0, f"{count} mismatches, first: {first}"
-    # One place per cycle: the leading zeros of |v| in fixed.width bits, plus 2.
+    # One place per cycle: the leading zeros of |v| in fixed.width bits, plus 3 (take,
+    # round, show).
     lz = [fixed.width - abs(int(v)).bit_length() if v else 0 for v in ints]
-    assert run.latencies == [z + 2 for z in lz]
-    assert max(run.latencies) <= dut.latency.cycles == fixed.width + 1
+    assert run.latencies == [z + 3 for z in lz]
+    assert max(run.latencies) <= dut.latency.cycles == fixed.width + 2
 
 
 @pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
