@@ -1,4 +1,5 @@
-"""The Digilent Spartan-3 Starter Board (XC3S200 or XC3S1000, FT256, speed -4) and the system
+"""The Digilent Spartan-3 Starter Board (XC3S1000 by default, the paper's part, or XC3S200;
+FT256, speed -4) and the system
 on it (paper, "Hardware Implementation": "a one million gate FPGA with a system clock operating
 at 50 MHz").
 
@@ -68,8 +69,37 @@ RECEIVER_PINS = (4, 5, 6, 7, 8)
 ESC_PINS = (9, 10, 11, 12)
 
 
+# The timing check after par: trce's report, then a stop unless its summary reads no
+# timing errors (a 20 ns PERIOD miss is a setup error; par itself exits 0 on one). emit_commands
+# collapses runs of spaces, so the two between the fields are matched with " *".
+_TRCE = r"""
+    {{invoke_tool("trce")}} -v 10 -u 10 -fastpaths -o {{name}}_par.twr {{name}}_par.ncd
+    {{name}}.pcf
+"""
+_TIMING_MET = "Timing errors: 0 *Score: 0"
+_TIMING_CHECK = r"""
+    {% set message = "TIMING FAILED: the design misses its %s ns clock constraint after par; "
+                     "no bitstream was made. Read " + name + "_par.twr: the README's "
+                     "Spartan-3 timing section says how" -%}
+    {% if syntax == "sh" -%}
+    grep -q "%(met)s" {{name}}_par.twr || { echo "{{message}}" >&2;
+    grep -E "Timing errors:|Minimum period|constraints? not met" {{name}}_par.twr >&2; exit 1; }
+    {%- elif syntax == "bat" -%}
+    findstr /R /C:"%(met)s" {{name}}_par.twr >nul || (echo {{message}} &
+    findstr /C:"Timing errors:" /C:"Minimum period" {{name}}_par.twr & exit /b 1)
+    {%- else -%}
+    grep -q "%(met)s" {{name}}_par.twr
+    {%- endif %}
+"""
+
+
 class Spartan3StarterPlatform(XilinxPlatform):
-    """The board with the XC3S200."""
+    """The board with the XC3S200 (the option; :class:`Spartan3Starter1000Platform`, the
+    paper's part, is the default).
+
+    The ISE build script runs ``trce`` after ``par`` and stops before ``bitgen`` with a
+    message when the clock's constraint (20 ns) is missed.
+    """
     device = "xc3s200"
     package = "ft256"
     speed = "4"
@@ -95,6 +125,19 @@ class Spartan3StarterPlatform(XilinxPlatform):
     ]
     connectors = [Connector("a", 2, _A2), Connector("b", 1, _B1)]
 
+    @property
+    def required_tools(self):
+        return [*super().required_tools, "trce"]
+
+    @property
+    def command_templates(self):
+        """ISE's commands with trce and the timing check between par and bitgen."""
+        templates = list(super().command_templates)
+        par = next(k for k, t in enumerate(templates) if 'invoke_tool("par")' in t)
+        period = f"{1e9 / self.default_clk_frequency:g}"
+        check = _TIMING_CHECK.replace("%(met)s", _TIMING_MET).replace("%s ns", f"{period} ns")
+        return [*templates[:par + 1], _TRCE, check, *templates[par + 1:]]
+
     def toolchain_prepare(self, fragment, name, **kwargs):
         """ISE's plan, with the design's Verilog from :func:`gyrostab.verilog.convert`'s
         lowering, which simulates correctly in ISim too (see :mod:`gyrostab.verilog`)."""
@@ -107,7 +150,8 @@ class Spartan3StarterPlatform(XilinxPlatform):
 
 
 class Spartan3Starter1000Platform(Spartan3StarterPlatform):
-    """The board with the XC3S1000, the paper's "one million gate" part."""
+    """The board with the XC3S1000, the paper's "one million gate" part ("7680 slices and
+    24 dedicated multipliers"): the default."""
     device = "xc3s1000"
 
 
@@ -167,7 +211,7 @@ class BoardTop(wiring.Component):
 def build_ise(out_dir, config=Config(), platform=None, name="gyrostab"):
     """The ISE project for the board (not run: ISE is not needed to generate it), extracted
     into ``out_dir``; returns the build plan's file names."""
-    platform = Spartan3StarterPlatform() if platform is None else platform
+    platform = Spartan3Starter1000Platform() if platform is None else platform
     plan = platform.build(BoardTop(config), name=name, do_build=False)
     plan.extract(out_dir)
     return sorted(plan.files)

@@ -172,17 +172,34 @@ def _ise(args):
           f"DCM): run build_gyrostab.sh (or .bat) in {args.out} with ISE's settings sourced")
 
 
+def _float_format(text):
+    """``E/M`` (exponent and mantissa bits, the hidden one counted) as a FloatFormat."""
+    from hdl.formats import FloatFormat
+    try:
+        exp_bits, man_bits = (int(part) for part in text.split("/"))
+        return FloatFormat(exp_bits, man_bits)
+    except (TypeError, ValueError) as error:
+        raise argparse.ArgumentTypeError(
+            f"the format must be EXP/MANTISSA bits such as 6/18, not {text!r}"
+            + (f" ({error})" if "/" in text else "")) from None
+
+
 def _fmax(args):
     from hdl.params import Config
     from .ecp5 import FlowError
     from .fmax import measure
+    fmt = args.format
     for architecture in args.architecture or ["paper", "minimal"]:
+        # The default format keeps the directory it always had; another gets its own.
+        name = architecture if fmt == Config().fmt else \
+            f"{architecture}_e{fmt.exp_bits}m{fmt.man_bits}"
         try:
-            builds = measure(Config(architecture=architecture),
-                             os.path.join(args.out, architecture), seeds=args.seed or (1, 2, 3),
+            builds = measure(Config(architecture=architecture, fmt=fmt),
+                             os.path.join(args.out, name), seeds=args.seed or (1, 2, 3),
                              target_mhz=args.target, device=args.device)
-        except FlowError as error:
+        except (FlowError, ValueError) as error:
             raise SystemExit(f"gyrostab fmax: {error}") from None
+        architecture = name
         for b in builds:
             print(f"{architecture:8s} seed {b.seed}: " + "\n  ".join(b.summary()))
         worst = min((t for b in builds for t in b.timing), key=lambda t: t.fmax_mhz)
@@ -440,8 +457,8 @@ def build_parser():
                                    ".ucf, .xst, .prj and build scripts.")
     p.add_argument("--out", metavar="DIR", default="build/ise",
                    help="output directory (default: %(default)s)")
-    p.add_argument("--part", choices=("xc3s200", "xc3s1000"), default="xc3s200",
-                   help="the board's FPGA (default: %(default)s)")
+    p.add_argument("--part", choices=("xc3s1000", "xc3s200"), default="xc3s1000",
+                   help="the board's FPGA (default: %(default)s, the paper's)")
     p.add_argument("--architecture", choices=("paper", "minimal"), default="paper",
                    help="the DCM engine's architecture (default: %(default)s)")
     p.set_defaults(func=_ise)
@@ -460,6 +477,9 @@ def build_parser():
                    help="placement seed; repeatable (default: %(default)s, for 1, 2 and 3)")
     p.add_argument("--target", metavar="MHZ", type=float, default=100.0,
                    help="the clock's constraint (default: %(default)s, twice the clock)")
+    p.add_argument("--format", metavar="E/M", type=_float_format, default="6/18",
+                   help="the float format: exponent and mantissa bits, the hidden one "
+                        "counted (default: %(default)s, the paper's)")
     p.add_argument("--device", choices=_ULX3S_DEVICES, default="25F",
                    help="the ULX3S's ECP5 (default: %(default)s)")
     p.add_argument("--out", metavar="DIR", default="build/fmax",

@@ -1,6 +1,9 @@
 """The Spartan-3 Starter Board: the ISE project's files for both parts and both DCM
 architectures (ISE itself is not run here), and the pins they place."""
 
+import os
+import subprocess
+
 import pytest
 from amaranth.build import Pins, Subsignal
 
@@ -38,15 +41,73 @@ def test_ise_project(tmp_path, platform, part, architecture):
     assert "verilog work gyrostab.v" in (tmp_path / "gyrostab.prj").read_text()
     verilog = (tmp_path / "gyrostab.v").read_text()
     assert "module gyrostab(" in verilog
-    script = (tmp_path / "build_gyrostab.sh").read_text()
-    for tool in ("xst", "ngdbuild", "map", "par", "bitgen"):
-        assert tool in script
+    for script in ("build_gyrostab.sh", "build_gyrostab.bat"):
+        lines = (tmp_path / script).read_text().splitlines()
+        steps = [next(k for k, line in enumerate(lines) if f'{tool.upper()}%" ' in line
+                      or f'{tool.upper()}" ' in line)
+                 for tool in ("xst", "ngdbuild", "map", "par", "trce", "bitgen")]
+        # trce after par, the timing check after trce and before bitgen.
+        assert steps == sorted(steps)
+        check = next(k for k, line in enumerate(lines) if "TIMING FAILED" in line)
+        assert steps[-2] < check < steps[-1]
+        assert "20 ns clock constraint" in lines[check]
 
 
 def test_ise_command(tmp_path, capsys):
-    assert main(["ise", "--out", str(tmp_path), "--part", "xc3s1000"]) == 0
+    assert main(["ise", "--out", str(tmp_path), "--part", "xc3s200"]) == 0
     assert "run build_gyrostab.sh" in capsys.readouterr().out
-    assert "-p xc3s1000ft256-4" in (tmp_path / "gyrostab.xst").read_text()
+    assert "-p xc3s200ft256-4" in (tmp_path / "gyrostab.xst").read_text()
+
+
+def test_ise_defaults_to_the_papers_part(tmp_path):
+    # "7680 slices and 24 dedicated multipliers": the XC3S1000.
+    assert main(["ise", "--out", str(tmp_path / "cli")]) == 0
+    assert "-p xc3s1000ft256-4" in (tmp_path / "cli" / "gyrostab.xst").read_text()
+    build_ise(str(tmp_path / "api"))
+    assert "-p xc3s1000ft256-4" in (tmp_path / "api" / "gyrostab.xst").read_text()
+
+
+# trce's summary lines (ISE 14.7 .twr): met, and a 20 ns PERIOD missed by setup errors.
+_TWR = {
+    True: "Timing summary:\n---------------\n\nTiming errors: 0  Score: 0  (Setup/Max: 0, "
+          "Hold: 0)\n\nDesign statistics:\n   Minimum period:  18.912ns{1}   (Maximum "
+          "frequency:  52.876MHz)\n",
+    False: "1 constraint not met.\n\nTiming summary:\n---------------\n\nTiming errors: 12  "
+           "Score: 9034  (Setup/Max: 9034, Hold: 0)\n\nDesign statistics:\n   Minimum "
+           "period:  21.448ns{1}   (Maximum frequency:  46.625MHz)\n",
+}
+
+
+@pytest.mark.parametrize("met", [True, False], ids=["met", "missed"])
+def test_ise_script_stops_when_timing_fails(tmp_path, met):
+    """The generated build script, run with stand-ins for ISE's tools (ISE itself is not
+    installed here): bitgen runs only when trce's report has no timing errors."""
+    build_ise(str(tmp_path))
+    tools = tmp_path / "tools"
+    tools.mkdir()
+    (tools / "twr.txt").write_text(_TWR[met])
+    env = {"PATH": os.environ["PATH"]}
+    for tool in ("xst", "ngdbuild", "map", "par", "trce", "bitgen"):
+        stub = tools / tool
+        # Each stand-in logs its call; trce writes the report named after -o.
+        body = f'echo {tool} >> "{tools}/calls"\n'
+        if tool == "trce":
+            body += ('while [ $# -gt 0 ]; do [ "$1" = -o ] && cp "' + str(tools / "twr.txt")
+                     + '" "$2"; shift; done\n')
+        stub.write_text("#!/bin/sh\n" + body)
+        stub.chmod(0o755)
+        env[tool.upper()] = str(stub)
+    proc = subprocess.run(["sh", "build_gyrostab.sh"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True)
+    calls = (tools / "calls").read_text().split()
+    assert calls[:5] == ["xst", "ngdbuild", "map", "par", "trce"]
+    if met:
+        assert proc.returncode == 0 and calls[5:] == ["bitgen"]
+    else:
+        assert proc.returncode != 0 and "bitgen" not in calls
+        assert "TIMING FAILED: the design misses its 20 ns clock constraint" in proc.stderr
+        assert "gyrostab_par.twr" in proc.stderr
+        assert "Timing errors: 12" in proc.stderr and "21.448ns" in proc.stderr
 
 
 def _pins(resource):
