@@ -35,8 +35,10 @@ the negated angles become subtractions (``x * -y = -(x * y)`` exactly, and ``+``
 an update takes 18 products and 18 sums instead of 27 and 18, with the same roundings as the
 direct form, bit for bit. Each new row is formed in temporaries and written back, the last
 element in place. Its cycles per update depend on the data (the adder and converters are
-bit-serial): 894-1226, mean 1046, over 1000 updates of the Fig. 7-like profile, within the
-bound of its ``latency``; a renormalisation adds about 1300 more.
+bit-serial): 1065-1397, mean 1217, over 1000 updates of the Fig. 7-like profile, within the
+bound of its ``latency`` (2843 there, 2867 for the report's rates); a renormalisation adds
+at most ``renormalization_latency`` more. Every instruction is fetched, then its operands read,
+in registered cycles of their own.
 """
 
 from fractions import Fraction

@@ -105,7 +105,7 @@ def test_latencies_reach_the_report():
     # An exact latency, a bound, and a plain number of cycles (exact).
     assert [_latency(elaborated(block_by_name(name).build())) for name in
             ("dcm_paper", "dcm_minimal", "control_law", "uart_rx")] == [
-        Latency(97), Latency(2717, exact=False), Latency(70), None]
+        Latency(175), Latency(2867, exact=False), Latency(223), None]
 
 
 def test_update_readme_needs_markers(tmp_path):
