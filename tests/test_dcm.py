@@ -78,8 +78,8 @@ def test_engine_matches_the_model(architecture, fmt, n, renormalize, verilator):
     assert len(extra) == n // renormalize if renormalize else not extra
     print(f"\n[{architecture} DCM, {fmt.describe()}] cycles per update: min {min(plain)}, "
           f"mean {sum(plain) / len(plain):.0f}, max {max(plain)} (latency {dut.latency})"
-          + (f"; a renormalisation adds up to {max(extra)} (latency "
-             f"{dut.renormalization_latency})" if extra else ""))
+          + (f"; an update with a renormalisation takes up to {max(extra) + latency} "
+             f"(latency {dut.latency} + {dut.renormalization_latency})" if extra else ""))
 
 def test_engine_parameters():
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
