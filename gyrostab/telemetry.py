@@ -273,6 +273,7 @@ def plot(log, title, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from sim.flightlog import finish_plot, plot_commands
     t = log["t"]
     fig, ax = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
     est, true = np.degrees(log["estimated"]), np.degrees(log["true"])
@@ -281,20 +282,9 @@ def plot(log, title, path):
         if np.isfinite(true[:, k]).any():
             ax[0].plot(t, true[:, k], colour, label=f"{name}, true")
         ax[1].plot(t, np.degrees(log["rates"][:, k]), colour, label=f"{name} rate")
-    for k, name in enumerate(("roll", "pitch", "throttle", "yaw", "arm")):
-        ax[2].plot(t, log["sticks"][:, k] * 1e3, label=name)
-    for k, name in enumerate(("front", "right", "back", "left")):
-        ax[3].plot(t, log["esc"][:, k] * 1e3, label=name)
-    for a, label in zip(ax, ("attitude (deg)", "body rates (deg/s)", "sticks (ms)",
-                             "ESC pulses (ms)")):
-        a.set_ylabel(label)
-        a.grid(True, alpha=0.3)
-        a.legend(loc="upper left", fontsize=8)
-    ax[3].set_xlabel("time (s, the system's clock)")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot_commands(ax[2], ax[3], t, log)
+    finish_plot(fig, ax, ("attitude (deg)", "body rates (deg/s)"),
+                "time (s, the system's clock)", title, path)
 
 
 def fail(message):

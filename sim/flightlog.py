@@ -25,7 +25,7 @@ from hdl.params import TABLE1
 from sim.gyronoise import GyroNoise
 
 
-__all__ = ["save", "summarise", "plot"]
+__all__ = ["save", "summarise", "plot", "plot_commands", "finish_plot"]
 
 
 def save(log, path):
@@ -127,19 +127,30 @@ def plot(log, scenario, path):
     ax[1].plot(ready + n / scenario["sample_rate"], exact, "k--", lw=0.8,
                label="noise model, 2 sigma (x gyro, this initialisation)")
     ax[1].plot(ready + n / scenario["sample_rate"], -exact, "k--", lw=0.8)
-    widths = log["sticks"] * 1e3
+    plot_commands(ax[2], ax[3], t, log)
+    finish_plot(fig, ax, ("attitude (deg)", "estimated - true (deg)"), "time (s)",
+                f"gyrostab fly {scenario.get('name', '')}", path)
+
+
+def plot_commands(sticks, escs, t, log):
+    """The flight plot's lower panels, on the axes ``sticks`` and ``escs``: the receiver's
+    pulse widths and the ESC widths, in ms."""
     for k, name in enumerate(("roll", "pitch", "throttle", "yaw", "arm")):
-        ax[2].plot(t, widths[:, k], label=name)
-    esc = log["esc"] * 1e3
+        sticks.plot(t, log["sticks"][:, k] * 1e3, label=name)
     for k, name in enumerate(("front", "right", "back", "left")):
-        ax[3].plot(t, esc[:, k], label=name)
-    for a, label in zip(ax, ("attitude (deg)", "estimated - true (deg)", "sticks (ms)",
-                             "ESC pulses (ms)")):
+        escs.plot(t, log["esc"][:, k] * 1e3, label=name)
+
+
+def finish_plot(fig, ax, upper_labels, xlabel, title, path):
+    """Label the flight plot's four panels (the two upper ones ``upper_labels``, then sticks
+    and ESC pulses), title it and write it to ``path``."""
+    import matplotlib.pyplot as plt
+    for a, label in zip(ax, (*upper_labels, "sticks (ms)", "ESC pulses (ms)")):
         a.set_ylabel(label)
         a.grid(True, alpha=0.3)
         a.legend(loc="upper left", fontsize=8)
-    ax[3].set_xlabel("time (s)")
-    fig.suptitle(f"gyrostab fly {scenario.get('name', '')}")
+    ax[-1].set_xlabel(xlabel)
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
