@@ -70,7 +70,8 @@ def recorded(architecture):
 
 
 def run_engine(dut, corrected, dt):
-    """Feed the updates; return per update the matrix, the angles and the cycles it took."""
+    """Feed the updates; return per update the matrix, the angles, the cycles it took, the
+    (sticky) overflow flag and the angles' saturated flag."""
     out = []
 
     async def testbench(ctx):
@@ -79,7 +80,7 @@ def run_engine(dut, corrected, dt):
                                        {"rates": [int(r) for r in rates], "dt": int(d)})
             matrix = dut.matrix if isinstance(dut, PaperDCMEngine) else dut.register_file
             out.append(([ctx.get(matrix[k]) for k in range(9)], [o.roll, o.pitch, o.yaw],
-                        cycles, ctx.get(dut.overflow)))
+                        cycles, ctx.get(dut.overflow), o.saturated))
 
     simulate(dut, testbench)
     return out
@@ -108,7 +109,8 @@ def run_engine_verilated(dut, corrected, dt):
         model.run(model.cycle + 1)
         words = (list(matrix.from_bits(model.get(dut.matrix))) if paper
                  else [model.get(("rf", k)) for k in range(9)])
-        out.append((words, [o.roll, o.pitch, o.yaw], cycles, model.get(dut.overflow)))
+        out.append((words, [o.roll, o.pitch, o.yaw], cycles, model.get(dut.overflow),
+                    o.saturated))
     return out
 
 

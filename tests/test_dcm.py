@@ -5,6 +5,7 @@ and cycle count."""
 
 from functools import cache
 
+import numpy as np
 import pytest
 
 from components import rejection, elaborated
@@ -14,9 +15,12 @@ from hdl.params import ARCHITECTURES
 from hdl.formats import FloatFormat, FixedFormat
 from kit import (sensor_samples, model_run, run_engine, run_engine_verilated, RATE_WIDTH,
                  RATE_FRAC, DT_WIDTH, TIME_SCALE)
-from sim import attitude
+from sim import attitude, fastcore, fpmodel
 
 B, ANGLE = 9, FixedFormat(2, 14)
+#: The engines' rate and dt formats (the sensor interface's, with B bias bits).
+ENGINE_FORMATS = (attitude.corrected_format(RATE_WIDTH, RATE_FRAC, B),
+                  attitude.dt_format(DT_WIDTH, TIME_SCALE))
 RUNS = [
     ("paper", FloatFormat(6, 18), 1000, 0),
     ("paper", FloatFormat(6, 12, "truncate"), 1000, 0),
@@ -58,10 +62,10 @@ def test_engine_matches_the_model(architecture, fmt, n, renormalize, verilator):
     dut, corrected, dt, c, angles = engine_case(architecture, fmt, n, renormalize)
     out = run_engine_verilated(dut, corrected, dt)
     assert len(out) == n
-    for k, (matrix, got_angles, _, overflow) in enumerate(out):
+    for k, (matrix, got_angles, _, overflow, saturated) in enumerate(out):
         assert matrix == [int(w) for w in c[k]], f"matrix differs after update {k}"
         assert got_angles == [int(a) for a in angles[k]], f"angles differ after update {k}"
-        assert not overflow
+        assert not overflow and not saturated
     renormalized = [bool(renormalize) and (k + 1) % renormalize == 0 for k in range(n)]
     plain = [o[2] for o, r in zip(out, renormalized) if not r]
     latency, renormalization = dut.latency.cycles, dut.renormalization_latency.cycles
@@ -80,6 +84,64 @@ def test_engine_matches_the_model(architecture, fmt, n, renormalize, verilator):
           f"mean {sum(plain) / len(plain):.0f}, max {max(plain)} (latency {dut.latency})"
           + (f"; an update with a renormalisation takes up to {max(extra) + latency} "
              f"(latency {dut.latency} + {dut.renormalization_latency})" if extra else ""))
+
+# Turns about one axis by these angles (rad) per update, rate x dt with powers of two, so
+# that a product by 0, 1 or theta is exact. theta = 1 turns the axis's 2 x 2 block of C like
+# (1 + i)**n: its Euler angle (yaw C21 about z, pitch -C31 about y) is 2 after the 2nd
+# update, out of Q2.14, and 0 again after the 4th (the block is -4 I). Three turns of 1024
+# bring the block to about 2**32, and the steps of 1 then take a sum past the largest word
+# (about 2**33) while every product stays exact: about z the first sum of an element's dot
+# product overflows, about y the second. The last update overflows nothing.
+FLAG_THETAS = (1, 1, 1, 1, 1024, 1024, 1024, 1, 1, 0)
+
+
+@cache
+def flag_case(axis):
+    """``(corrected, dt, matrices, overflow, saturated)`` of :data:`FLAG_THETAS` about
+    ``axis``, the flags per update the model's."""
+    fmt, rf, df = FloatFormat(6, 18), *ENGINE_FORMATS
+    corrected = np.zeros((len(FLAG_THETAS), 3), np.int64)
+    dt = np.zeros(len(FLAG_THETAS), np.int64)
+    for k, theta in enumerate(FLAG_THETAS):
+        seconds = 64 if theta >= 64 else 1
+        corrected[k, axis] = (theta // seconds) << rf.frac_bits
+        dt[k] = seconds << df.frac_bits
+    c, _, overflow, saturated = fastcore.run_core(fmt, rf, df, ANGLE, corrected, dt)
+    # The compiled twin's matrices and angle flags are the golden model's.
+    assert np.array_equal(c, attitude.propagate(fmt, attitude.increments(fmt, rf, df,
+                                                                         corrected, dt)))
+    _, want = fpmodel.to_fixed(fmt, ANGLE, np.stack(
+        [c[:, 7], c[:, 6] ^ np.uint64(1 << (fmt.width - 1)), c[:, 3]], -1), flags=True)
+    assert np.array_equal(saturated, want.any(-1))
+    return corrected, dt, c, overflow.tolist(), saturated.tolist()
+
+
+# The minimal engine flags every unit's overflow in one place: one axis of it.
+FLAG_RUNS = [(a, axis, s) for a in ARCHITECTURES for axis in (2, 1)
+             for s in ("pysim", "verilator") if (a, axis) != ("minimal", 1)]
+
+
+@pytest.mark.parametrize("architecture, axis, simulator", FLAG_RUNS,
+                         ids=[f"{a}-{'xyz'[axis]}-{s}" for a, axis, s in FLAG_RUNS])
+def test_flags_rise_with_the_models(architecture, axis, simulator, request):
+    """The angles' saturated flag is the model's, update by update; overflow rises on the
+    update where the model's first overflows (a sum, every product exact), and stays."""
+    corrected, dt, c, overflow, saturated = flag_case(axis)
+    # What the case is for: saturated rises and falls before any overflow, and the last
+    # update overflows nothing by itself.
+    assert saturated[:5] == [0, 1, 1, 0, 1] and overflow.index(1) == 8 and not overflow[-1]
+    if simulator == "verilator":
+        request.getfixturevalue("verilator")
+    run = run_engine if simulator == "pysim" else run_engine_verilated
+    dut = dcm_engine(FloatFormat(6, 18), architecture, angle=ANGLE,
+                     rate_fixed=ENGINE_FORMATS[0], dt_fixed=ENGINE_FORMATS[1])
+    out = run(dut, corrected, dt)
+    assert [o[0] for o in out] == c.tolist()
+    got = [o[4] for o in out]
+    assert got == saturated, f"saturated per update {got}, the model's {saturated}"
+    got, want = [o[3] for o in out], [int(any(overflow[:k + 1])) for k in range(len(out))]
+    assert got == want, f"overflow after each update {got}, the model's {want}"
+
 
 def test_engine_parameters():
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)

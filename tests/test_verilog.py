@@ -346,10 +346,10 @@ def test_verilator_dcm_matches_the_model(architecture, verilator):
     dut, corrected, dt, c, angles, _ = _renormalised_dcm(architecture)
     out = run_engine_verilated(dut, corrected, dt)
     assert len(out) == len(corrected)
-    for k, (matrix, got_angles, _, overflow) in enumerate(out):
+    for k, (matrix, got_angles, _, overflow, saturated) in enumerate(out):
         assert matrix == c[k].tolist(), f"matrix differs after update {k}"
         assert got_angles == [int(a) for a in angles[k]], f"angles differ after update {k}"
-        assert not overflow
+        assert not overflow and not saturated
 
 
 @needs_iverilog
