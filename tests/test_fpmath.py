@@ -2,6 +2,8 @@
 latency, handshake, parameter errors (the iterative adder's random vectors in Verilator, on its
 emitted Verilog, their first ones in pysim too)."""
 
+import random
+
 import numpy as np
 import pytest
 
@@ -11,8 +13,9 @@ from hdl.fpmath import (FloatFormat, FixedFormat, Latency, FloatMul, ParallelFlo
 from sim import fpmodel
 from components import rejection, elaborated
 from streams import run_stream, run_stream_verilated
-from vectors import (corner_pairs, random_pairs, word, pack_operands, pack_results,
-                     model_add)
+from vectors import (corner_pairs, random_pairs, word, neg, pack_operands, pack_results,
+                     model_add, rounding_class, mul_rounding_pairs, add_rounding_pairs)
+import exact
 
 
 FORMATS = [FloatFormat(6, 18), FloatFormat(8, 24), FloatFormat(4, 8),
@@ -85,6 +88,69 @@ def test_mul_matches_model(fmt):
     # (binary32's 23) the partial products' sum besides.
     stages = 4 if fmt.frac_bits <= 17 else 5
     assert set(run.latencies) == {dut.latency.cycles} == {stages} and dut.latency.exact
+
+
+# What is dropped below the last place, by exact rationals (vectors.rounding_class): nothing,
+# only the lowest bits, the bit below the rounding bit, a tie, a tie with either of those.
+DROPPED = ("exact", "low", "quarter", "tie", "tie+low", "tie+quarter")
+
+
+def _exact_results(fmt, results):
+    """Packed results of exact rational arithmetic (tests/exact.py), checked against the
+    model the other tests compare with."""
+    words, ov, uf = (np.array(v) for v in zip(*results))
+    return pack_results(fmt, words, ov, uf)
+
+
+@pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
+def test_mul_rounds_on_both_normalisation_paths(fmt):
+    """Products built to drop each rounding pattern on both normalisation paths, with an even
+    and an odd last place, in both operand orders, against exact rationals."""
+    pairs = mul_rounding_pairs(fmt, random.Random(fmt.width))
+    pairs += [(b, a) for a, b in pairs]
+    classes = {rounding_class(fmt, a, b, mul=True) for a, b in pairs}
+    assert {(p, d, o) for p in ("top", "low") for d in DROPPED for o in (0, 1)} <= classes
+    a, b = (np.array(v, np.uint64) for v in zip(*pairs))
+    want = _exact_results(fmt, [exact.mul(fmt, int(x), int(y)) for x, y in pairs])
+    assert want == pack_results(fmt, *fpmodel.mul(fmt, a, b, flags=True))
+    run = run_stream(FloatMul(fmt), pack_operands(fmt, a, b, np.zeros(len(a), int)))
+    first, count = _mismatches(run.outputs, want, a, b)
+    assert count == 0, f"{count} mismatches, first: {first}"
+
+
+def _add_rounding_cases(fmt, per_class=3):
+    """Up to ``per_class`` of the adder's built cases for each way they round."""
+    cases, seen = [], {}
+    for a, b, sub in add_rounding_pairs(fmt):
+        c = rounding_class(fmt, a, b, sub)
+        if seen.get(c, 0) < per_class:
+            seen[c] = seen.get(c, 0) + 1
+            cases.append((a, b, sub))
+    return cases, set(seen)
+
+
+@pytest.mark.parametrize("fmt", FORMATS, ids=IDS)
+@pytest.mark.parametrize("arch", FLOAT_ADD)
+def test_add_rounds_on_every_normalisation_path(fmt, arch, request):
+    """Sums and differences built to drop each rounding pattern after a carry out, without a
+    shift and after a shift by one, with an even and an odd last place, against exact
+    rationals (the iterative adder in Verilator)."""
+    cases, classes = _add_rounding_cases(fmt)
+    assert {(p, d, o) for p in ("carry", "same", "shift1") for d in DROPPED
+            for o in (0, 1)} | {("shift2", "exact", 0)} <= classes
+    a, b, sub = (np.array(v) for v in zip(*cases))
+    a, b = a.astype(np.uint64), b.astype(np.uint64)
+    want = _exact_results(fmt, [exact.add(fmt, int(x), neg(fmt, int(y)) if s else int(y))
+                                for x, y, s in cases])
+    assert want == pack_results(fmt, *model_add(fmt, a, b, sub))
+    dut = FLOAT_ADD[arch](fmt)
+    if arch == "parallel":
+        run = run_stream(dut, pack_operands(fmt, a, b, sub))
+    else:
+        request.getfixturevalue("verilator")
+        run = run_stream_verilated(dut, pack_operands(fmt, a, b, sub))
+    first, count = _mismatches(run.outputs, want, a, b)
+    assert count == 0, f"{count} mismatches, first: {first}"
 
 
 def test_iterative_latency_table():

@@ -114,3 +114,125 @@ def random_packet(rng, header=0x03):
     words = [rng.randrange(-32768, 32768) for _ in range(9)]
     return Packet(header, tuple(words[0:3]), tuple(words[3:6]), tuple(words[6:9]),
                   rng.randrange(65536))
+
+
+def rounding_class(fmt, a, b, sub=0, mul=False):
+    """How the exact result of ``a * b`` (``mul``) or ``a +- b`` is rounded, from exact
+    rationals: ``(path, bits, odd)``. ``odd`` is the last kept place; ``bits`` names the
+    dropped part ``r`` (in units of the result's last place, ``0 <= r < 1``): "exact",
+    "low" (only below 1/8), "quarter" (1/4: the bit just below the rounding bit), "tie"
+    (1/2), "tie+low" (1/2 and only below 1/8: the sticky bit alone), "tie+quarter" (3/4),
+    or "other". ``path`` is the multiplier's normalisation ("top": the significands'
+    product is 2 or more, else "low") or the adder's ("carry": the result's exponent above
+    both operands', "same", "shift1" and "shift2": below the larger's by one or more)."""
+    from fractions import Fraction
+    from exact import value
+    x = value(fmt, a) * value(fmt, b) if mul else \
+        value(fmt, a) + (-1 if sub else 1) * value(fmt, b)
+    mag = abs(x)
+    if mag == 0:
+        return None
+    e = mag.numerator.bit_length() - mag.denominator.bit_length()
+    if Fraction(2) ** e > mag:
+        e -= 1
+    scaled = mag / Fraction(2) ** (e - fmt.frac_bits)
+    q, r = divmod(scaled, 1)
+    low = 0 < r % Fraction(1, 8)
+    bits = {Fraction(0): "exact", Fraction(1, 4): "quarter", Fraction(1, 2): "tie",
+            Fraction(3, 4): "tie+quarter"}.get(r)
+    if bits is None:
+        bits = "low" if low and r < Fraction(1, 8) else \
+            "tie+low" if low and Fraction(1, 2) < r < Fraction(5, 8) else "other"
+    exps = [w >> fmt.frac_bits & fmt.max_exp for w in (a, b)]
+    if mul:
+        path = "top" if e > exps[0] + exps[1] - 2 * fmt.bias else "low"
+    else:
+        top = max(exps) - fmt.bias
+        path = {1: "carry", 0: "same", -1: "shift1"}.get(e - top, "shift2")
+    return path, bits, int(q) & 1
+
+
+def _odd_inverse(x, bits):
+    return pow(x, -1, 1 << bits)
+
+
+def mul_rounding_pairs(fmt, rng):
+    """Operand pairs for the multiplier, built so that the significands' product (``2p``
+    bits, p = man_bits) drops exactly the chosen bits on each normalisation path: nothing,
+    only the lowest sticky bit, only the bit below the rounding bit, an exact tie, a tie
+    with either of those, each with an even and an odd last place, and a round up that
+    carries out of the significand (only below 2: above, the product of two p-bit
+    significands never reaches it). ``rng``: a :class:`random.Random`."""
+    p, f = fmt.man_bits, fmt.frac_bits
+    pairs = []
+    for top in (True, False):
+        k = p if top else p - 1                     # the dropped bits
+        for dropped in (0, 1, 1 << (k - 2), 1 << (k - 1), (1 << (k - 1)) + 1,
+                        (1 << (k - 1)) + (1 << (k - 2))):
+            for odd in (0, 1):
+                residue = odd << k | dropped        # the product's low k + 1 bits
+                pairs.append(_mul_pair(fmt, rng, residue, k + 1, top))
+    # Below 2: the kept bits all ones and rounding up (the dropped part at least a half).
+    for _ in range(1000):
+        a = rng.randrange(1 << (p - 1), 1 << p)
+        b = ((1 << (2 * p - 1)) - 1) // a
+        if b >= 1 << (p - 1) and a * b >= (1 << (2 * p - 1)) - (1 << (p - 2)):
+            pairs.append((a, b))
+            break
+    else:
+        raise AssertionError("no carry-out pair")
+    # Significands to words: a in [1, 2), b at an exponent with room on both sides; signs
+    # mixed.
+    mid = (fmt.max_exp + 1) // 2
+    return [(word(fmt, n & 1, fmt.bias, a - (1 << f)), word(fmt, n >> 1 & 1, mid, b - (1 << f)))
+            for n, (a, b) in enumerate(pairs)]
+
+
+def _mul_pair(fmt, rng, residue, bits, top):
+    """Significands ``(a, b)`` of ``man_bits`` bits whose product is ``residue`` modulo
+    ``2**bits`` and at least ``2**(2 man_bits - 1)`` iff ``top``."""
+    p = fmt.man_bits
+    v = bits if residue == 0 else (residue & -residue).bit_length() - 1
+    i = v // 2                                      # a = 2**i * odd, b = 2**(v - i) * odd
+    j = v - i
+    modulus = bits - v
+    for _ in range(10_000):
+        a = rng.randrange(1 << (p - 1 - i), 1 << (p - i)) | 1
+        b = (residue >> v) * _odd_inverse(a, modulus) % (1 << modulus) if modulus else 1
+        low, high = 1 << (p - 1 - j), 1 << (p - j)  # the odd part of b, in range
+        if modulus:
+            step = 1 << modulus
+            first = low + (b - low) % step
+            if first >= high:
+                continue
+            b = rng.randrange(first, high, step) if high - first > step else first
+        else:
+            b = rng.randrange(low, high) | (1 if j < p - 1 else 0)
+        sa, sb = a << i, b << j
+        if (sa * sb >= 1 << (2 * p - 1)) == top:
+            assert sa * sb % (1 << bits) == residue
+            return sa, sb
+    raise AssertionError(f"no pair for residue {residue:#x} mod 2**{bits}, top {top}")
+
+
+def add_rounding_pairs(fmt):
+    """Operand pairs and ``sub`` for the adder: significands whose sum or difference at
+    exponent differences around the significand's width drops nothing, an exact tie, the
+    bit below the rounding bit, or only the smaller operand's lowest bit, with and without
+    a carry out or a one-place normalisation, even and odd last places."""
+    p, f = fmt.man_bits, fmt.frac_bits
+    ones = (1 << f) - 1
+    top = fmt.max_exp - 1                           # room below for the largest difference
+    xs = [0, 1, ones, ones - 1, 2]                  # fractions of the larger operand
+    # The last two: 1.0 less them drops a tie with a low bit or three quarters, even.
+    ys = [0, 1, 1 << (f - 1), (1 << (f - 1)) | 1, ones, (1 << (f - 1)) - 1,
+          1 << (f - 2)]
+    cases = []
+    for d in sorted({0, 1, 2, 3, p - 3, p - 2, p - 1, p, p + 1, p + 2, p + 3, 2 * p + 3}):
+        if d >= top:
+            continue
+        for x in xs:
+            for y in ys:
+                for sub in (0, 1):
+                    cases.append((word(fmt, 0, top, x), word(fmt, 0, top - d, y), sub))
+    return cases
