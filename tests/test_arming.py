@@ -3,6 +3,7 @@ and transition of hdl/arming.py's diagram, each blocking condition, the outputs'
 the closed loop's arming model against it."""
 
 import random
+from fractions import Fraction
 
 import pytest
 from sim.pysim import simulate
@@ -24,8 +25,8 @@ class Bench:
     records the state after each cycle. The sensor strobes every ``sensor_every`` cycles
     unless ``sensor`` is False."""
 
-    def __init__(self):
-        self.dut = Arming(CLK, width_bits=8)
+    def __init__(self, **params):
+        self.dut = Arming(CLK, width_bits=8, **params)
         self.steps = []
 
     def step(self, cycles, *, init=1, sensor=True, healthy=1, throttle=LOW, switch=OFF):
@@ -141,6 +142,57 @@ def test_failsafe_then_sensor_back_needs_disarm():
                    .step(100, switch=ON).step(5, switch=OFF).step(5, switch=ON).run()
     assert final(steps) == [ArmState.DISARMED, ArmState.ARMED, ArmState.FAILSAFE,
                             ArmState.FAILSAFE, ArmState.DISARMED, ArmState.ARMED]
+
+
+def cycles(seconds):
+    """A duration of the configuration in cycles at CLK (a whole number)."""
+    n = Fraction(seconds) * CLK
+    assert n.denominator == 1, seconds
+    return int(n)
+
+
+# The documented rules at their edges: throttle pulses up to throttle_low are low; switch
+# pulses longer than switch_on are on; a data set at most sensor_grace after the last keeps
+# the sensor OK. Each exactly at its threshold, one cycle inside and one outside.
+THROTTLE_LOW, SWITCH_ON = cycles(Config().throttle_low), cycles(Config().switch_on)
+
+
+@pytest.mark.parametrize("throttle", [THROTTLE_LOW - 1, THROTTLE_LOW, THROTTLE_LOW + 1])
+def test_throttle_low_at_its_edge(throttle):
+    bench = Bench(throttle_low=Config().throttle_low, switch_on=Config().switch_on)
+    steps = bench.step(5).step(5, switch=ON, throttle=throttle).run()
+    low = throttle <= THROTTLE_LOW
+    assert final(steps) == [ArmState.DISARMED, ArmState.ARMED if low else ArmState.DISARMED]
+
+
+@pytest.mark.parametrize("switch", [SWITCH_ON - 1, SWITCH_ON, SWITCH_ON + 1])
+def test_switch_on_at_its_edge(switch):
+    params = {"throttle_low": Config().throttle_low, "switch_on": Config().switch_on}
+    on = switch > SWITCH_ON
+    # Arming with the switch at this width (after it was seen off) ...
+    steps = Bench(**params).step(5).step(5, switch=switch).run()
+    assert final(steps)[-1] == (ArmState.ARMED if on else ArmState.DISARMED)
+    # ... disarming with it, and the width seen as off before an arming.
+    steps = Bench(**params).step(5).step(5, switch=ON).step(5, switch=switch, throttle=HIGH) \
+                           .step(5, switch=ON).run()
+    assert final(steps)[1:] == ([ArmState.ARMED, ArmState.ARMED, ArmState.ARMED] if on else
+                                [ArmState.ARMED, ArmState.DISARMED, ArmState.ARMED])
+
+
+GRACE = Fraction(2, 1000)
+
+
+@pytest.mark.parametrize("spacing", [cycles(GRACE) - 1, cycles(GRACE), cycles(GRACE) + 1])
+def test_sensor_grace_at_its_edge(spacing):
+    # Data sets every ``spacing`` cycles while armed: within the grace, or one cycle beyond.
+    steps = Bench(sensor_grace=GRACE).step(5).step(5, switch=ON) \
+                                     .step(6 * spacing, switch=ON, throttle=HIGH) \
+                                     .run(sensor_every=spacing)
+    if spacing <= cycles(GRACE):
+        assert all(s[0] == ArmState.ARMED and s[2] for s in steps[2])
+    else:
+        assert final(steps) == [ArmState.DISARMED, ArmState.ARMED, ArmState.FAILSAFE]
+        assert steps[2][-1][3] == {"sensor": 1, "receiver": 0}
 
 
 def test_arming_rejects():

@@ -11,6 +11,7 @@ from sim.pysim import simulate
 from components import rejection
 from gyrostab.crosssim import PulseReader
 from hdl.pwm import PWMMode, PWMOutputs, ReceiverCapture
+from hdl.params import Config
 
 
 def run(dut, cycles, drive, watch):
@@ -86,6 +87,34 @@ def test_pwm_widths_follow_the_commands_taken_at_each_boundary():
     first = next(t for t in boundary if schedule[t][1] == PWMMode.RUN
                  and max(schedule[t][0]) > span)
     assert [row[2] for row in rows] == [int(t >= first) for t in range(periods * P)]
+
+
+def cycles(seconds, clk):
+    """A duration of the configuration in cycles at ``clk`` (a whole number)."""
+    n = Fraction(seconds) * clk
+    assert n.denominator == 1, seconds
+    return int(n)
+
+
+def test_pwm_span_at_its_edge():
+    """Commands one below, at and one above the span, each for a period: the pulse is
+    min_width + command, at most min_width + span, and ``clamped`` rises with the first
+    command above the span and stays."""
+    c = Config()
+    dut = PWMOutputs(CLK, 1, period=c.esc_period, min_width=c.esc_min, span=c.esc_span_width)
+    P, lo, span = (cycles(t, CLK) for t in (c.esc_period, c.esc_min, c.esc_span_width))
+    commands = [0, span - 1, span, span + 1, span - 1]
+
+    def drive(ctx, t):                  # period j's command, taken at its last cycle
+        ctx.set(dut.mode, PWMMode.RUN)
+        ctx.set(dut.command, [commands[min(t // P, len(commands) - 1)]])
+
+    rows = run(dut, (len(commands) + 1) * P, drive, [dut.pwm, dut.clamped])
+    reader = PulseReader(1)
+    widths = [w for t, row in enumerate(rows) for _, _, w, _ in reader.sample(t, row[0])]
+    assert widths == [lo] + [lo + min(k, span) for k in commands]   # the first: disarmed
+    # clamped after each boundary: from the one that took span + 1 on.
+    assert [rows[(j + 1) * P - 1][1] for j in range(len(commands) + 1)] == [0, 0, 0, 1, 1, 1]
 
 
 def test_pwm_defaults_are_the_papers():
@@ -180,6 +209,42 @@ def test_receiver_loss_and_recovery():
     # healthy is the AND of both channels' health.
     assert healthy == [int(row[2] == 0) for row in rows]
     assert healthy[rise - 1] and not healthy[rise]
+
+
+def test_receiver_bounds_at_their_edges():
+    """Pulses one cycle outside, exactly at and one cycle inside Config's valid bounds
+    (inclusive): only those within them are taken, each with its width."""
+    c = Config()
+    dut = ReceiverCapture(RX_CLK, 1, min_pulse=c.receiver_min, max_pulse=c.receiver_max,
+                          timeout=Fraction(30, 1000))
+    low, high = cycles(c.receiver_min, RX_CLK), cycles(c.receiver_max, RX_CLK)
+    widths = [low - 1, low, low + 1, high - 1, high, high + 1]
+    rows = drive_pulses(dut, 500 * len(widths) + 100,
+                        {0: [(100 + 500 * k, w) for k, w in enumerate(widths)]})
+    taken = [row[1][0] for row in rows if row[0] & 1]
+    assert taken == [w for w in widths if low <= w <= high] == widths[1:-1]
+    assert rows[-1][4][0] == 2
+
+
+def test_receiver_loss_at_its_edges():
+    """The loss after a channel's last valid pulse, at every phase of the 1 ms tick: never
+    at or before timeout - 1 ms, always by timeout (the documented window), both ends
+    reached. At 10 kHz with 0.5-2 ms pulses, so that a millisecond is 10 cycles."""
+    clk, timeout = 10_000, Fraction(3, 1000)
+    dut = ReceiverCapture(clk, 1, min_pulse=Fraction(5, 10_000), max_pulse=Fraction(2, 1000),
+                          timeout=timeout)
+    ms, limit = cycles(Fraction(1, 1000), clk), cycles(timeout, clk)
+    # A pulse per phase, each after the loss of the one before.
+    spacing = limit + 2 * ms + 1
+    rows = drive_pulses(dut, 10 + spacing * (ms + 2), {0: [(10 + spacing * k, 8)
+                                                            for k in range(ms + 2)]})
+    delays = []
+    for t, row in enumerate(rows):
+        if row[0] & 1:                          # the pulse is taken; lost falls
+            assert not rows[t + 1][2]
+            delays.append(next(d for d in range(1, spacing) if rows[t + d][2]))
+    assert len(delays) == ms + 2
+    assert min(delays) == limit - ms + 1 and max(delays) == limit
 
 
 @pytest.mark.parametrize("kwargs, error", [
