@@ -58,6 +58,35 @@ def test_receiver_gets_every_byte(divisor, mismatch):
     assert received == [(b, 0) for b in payload]
 
 
+# The largest baud mismatch the mid-bit sample point tolerates by design. Bit k is sampled
+# D // 2 + k D cycles after the start edge is seen, which is up to a cycle after the edge
+# (D = divisor). A sender off by e sends bit k over [k D (1 + e), (k + 1) D (1 + e)); the
+# stop bit (k = 9) binds. A fast one, back to back, needs D // 2 + 1 + 9 D <= 10 D (1 + e):
+# -e <= (D - D // 2 - 1) / (10 D), 4.0 % at D = 5 and 4.98 % at 434; a slow one needs
+# D // 2 + 9 D >= 9 D (1 + e): e <= (D // 2) / (9 D), 4.4 % and 5.6 %. So +-4 % at both.
+# A receiver that samples a quarter bit after the edge reads a slow sender's bit 8 at D = 5
+# (1 + 8 x 5 = 41 < 8 x 5.2) and its stop bit at 434.
+DESIGN_MISMATCH = 0.04
+
+
+@pytest.mark.parametrize("mismatch", [-DESIGN_MISMATCH, DESIGN_MISMATCH])
+@pytest.mark.parametrize("divisor", [5, 434])
+def test_receiver_tolerates_the_designed_mismatch(divisor, mismatch):
+    rng = random.Random(divisor)
+    payload = [0x55, 0xaa] + ([0x00, 0xff] + [rng.randrange(256) for _ in range(40)]
+                              if divisor < 100 else [])
+    dut = UARTReceiver(divisor)
+    received = []
+
+    async def sender(ctx):
+        await ctx.tick().repeat(3)
+        levels = [1] * 2 + [bit for byte in payload for bit in frame_bits(byte)]
+        await drive_line(ctx, dut.rx, levels + [1, 1], divisor * (1 + mismatch))
+
+    simulate(dut, sender, processes=[collect(dut, received)])
+    assert received == [(b, 0) for b in payload]
+
+
 def test_receiver_flags_framing_error_then_recovers():
     divisor = 8
     dut = UARTReceiver(divisor)
