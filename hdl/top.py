@@ -41,7 +41,9 @@ __all__ = ["status_layout", "StabilisationCore", "Gyrostab"]
 
 
 def status_layout(counter_bits=16):
-    """What the system shows: health and state, the attitude, and the error counters."""
+    """What the system shows: health and state, the attitude, and the error counters.
+    ``overflow`` (the attitude core's) and ``saturated`` (some control update saturated or
+    limited a command) are sticky until reset."""
     return data.StructLayout({
         "sensor_ok": 1, "initialising": 1, "armed": 1, "failsafe": 1, "receiver_ok": 1,
         "state": ArmState, "cause": failsafe_cause_layout,

@@ -39,6 +39,12 @@ def test_the_stimulus_exercises_the_system(architecture):
     failsafe = [[w for start, w in p if start > (SCENARIO.loss + 0.06) * CLK] for p in pulses]
     assert all(w and set(w) == {ms} for w in failsafe)      # failsafe: 1.000 ms
     assert len(stimulus.events) > 1000
+    # LD6 and LD5 are sticky: once the control law has saturated (the roll begins at zero
+    # throttle) the flag stays set; no float operation overflowed.
+    flags = [(trace.status(c)["saturated"], trace.status(c)["overflow"])
+             for c, *_ in trace.changes]
+    rise = [f for f, _ in flags].index(1)
+    assert all(f for f, _ in flags[rise:]) and not any(o for _, o in flags)
 
 
 @pytest.mark.parametrize("architecture", ARCHITECTURES)
