@@ -3,11 +3,16 @@
 The corner table is built from the format's parameters (not from any implementation), so that
 the same cases exercise every format: zeros of both signs, x + (-x), exponent differences of
 0, 1, man_bits and beyond, cancellation to a single bit, rounding ties both ways, a carry out
-on rounding, overflow to saturation and underflow to zero.
+on rounding, overflow to saturation and underflow to zero. The rounding pairs are built to
+drop chosen bits on each normalisation path of the multiplier and the adder, and
+:func:`rounding_class` tells from the exact result how each rounds.
 """
+
+from fractions import Fraction
 
 import numpy as np
 
+from exact import value
 from sim.gx1 import Packet
 
 
@@ -125,8 +130,6 @@ def rounding_class(fmt, a, b, sub=0, mul=False):
     or "other". ``path`` is the multiplier's normalisation ("top": the significands'
     product is 2 or more, else "low") or the adder's ("carry": the result's exponent above
     both operands', "same", "shift1" and "shift2": below the larger's by one or more)."""
-    from fractions import Fraction
-    from exact import value
     x = value(fmt, a) * value(fmt, b) if mul else \
         value(fmt, a) + (-1 if sub else 1) * value(fmt, b)
     mag = abs(x)
@@ -152,10 +155,6 @@ def rounding_class(fmt, a, b, sub=0, mul=False):
     return path, bits, int(q) & 1
 
 
-def _odd_inverse(x, bits):
-    return pow(x, -1, 1 << bits)
-
-
 def mul_rounding_pairs(fmt, rng):
     """Operand pairs for the multiplier, built so that the significands' product (``2p``
     bits, p = man_bits) drops exactly the chosen bits on each normalisation path: nothing,
@@ -170,7 +169,7 @@ def mul_rounding_pairs(fmt, rng):
         for dropped in (0, 1, 1 << (k - 2), 1 << (k - 1), (1 << (k - 1)) + 1,
                         (1 << (k - 1)) + (1 << (k - 2))):
             for odd in (0, 1):
-                residue = odd << k | dropped        # the product's low k + 1 bits
+                residue = (odd << k) | dropped        # the product's low k + 1 bits
                 pairs.append(_mul_pair(fmt, rng, residue, k + 1, top))
     # Below 2: the kept bits all ones and rounding up (the dropped part at least a half).
     for _ in range(1000):
@@ -198,7 +197,7 @@ def _mul_pair(fmt, rng, residue, bits, top):
     modulus = bits - v
     for _ in range(10_000):
         a = rng.randrange(1 << (p - 1 - i), 1 << (p - i)) | 1
-        b = (residue >> v) * _odd_inverse(a, modulus) % (1 << modulus) if modulus else 1
+        b = (residue >> v) * pow(a, -1, 1 << modulus) % (1 << modulus) if modulus else 1
         low, high = 1 << (p - 1 - j), 1 << (p - j)  # the odd part of b, in range
         if modulus:
             step = 1 << modulus
