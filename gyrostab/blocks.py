@@ -26,7 +26,8 @@ from hdl.display import StatusDisplay
 from hdl.telemetry import Telemetry
 
 
-__all__ = ["PaperRow", "Block", "BLOCKS", "block_by_name", "Group", "GROUPS", "DEVICES"]
+__all__ = ["PaperRow", "Block", "CLASSIC_ABC", "BLOCKS", "block_by_name", "Group", "GROUPS",
+           "DEVICES"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,14 @@ class Block:
     paper: Optional[PaperRow] = None
     target_slices: Optional[int] = None  # the Yosys-estimate target, if any
     target_mult18: Optional[int] = None
+    lut_mapper: str = "abc9"            # the report's: "abc9", or CLASSIC_ABC
+
+
+#: The report's LUT mapper for the blocks on which YoWASP Yosys 0.70's ABC9 aborts (Yosys
+#: bug 4349: reintegrating ABC9's netlist names a wire twice, "Assert `count_id(wire->name)
+#: == 0' failed"): classic ``abc -lut 4``. Pinned per block, so that a figure never depends
+#: on which mapper happened to work.
+CLASSIC_ABC = "abc"
 
 
 _PAPER_FMT = FloatFormat(6, 18)         # "Calculating Attitude": 6-bit exponent, 18-bit mantissa
@@ -164,11 +173,11 @@ BLOCKS = [
           lambda: BiasSummer(_BIAS_BITS, rate_width=21, dt_width=18),
           {"b": _BIAS_BITS, "rate_width": 21, "dt_width": 18}),
     _dcm_block("dcm_paper", "DCM engine, paper architecture (3 mult, 1 adder)", "paper",
-               target_slices=700, target_mult18=3),
+               target_slices=700, target_mult18=3, lut_mapper=CLASSIC_ABC),
     _dcm_block("dcm_minimal", "DCM engine, minimal architecture (1 mult, iterative adder)",
                "minimal", target_slices=300, target_mult18=1),
     _dcm_block("dcm_paper_renorm", "DCM engine, paper architecture, renormalising",
-               "paper", _RENORMALIZE),
+               "paper", _RENORMALIZE, lut_mapper=CLASSIC_ABC),
     _dcm_block("dcm_minimal_renorm", "DCM engine, minimal architecture, renormalising",
                "minimal", _RENORMALIZE),
     Block("pwm_outputs", "ESC outputs (4 x 50 Hz PWM, 1-2 ms at 1 cycle)",
@@ -178,7 +187,7 @@ BLOCKS = [
     Block("receiver_capture", "Receiver capture (5 channels, 885-2115 us, 300 ms loss)",
           lambda: ReceiverCapture(_CLK_FREQ, 5),
           {"clk_freq": _CLK_FREQ, "channels": 5, "min_pulse": "885e-6", "max_pulse": "2115e-6",
-           "timeout": "3/10", "counter_bits": 8}),
+           "timeout": "3/10", "counter_bits": 8}, lut_mapper=CLASSIC_ABC),
     Block("arming", "Arming and failsafe",
           lambda: Arming(_CLK_FREQ, width_bits=17),
           {"clk_freq": _CLK_FREQ, "width_bits": 17, "sensor_grace": "1/20",
@@ -190,7 +199,8 @@ BLOCKS = [
            **{name: f"{g.alpha}x2**{g.beta}" for name, g in DEFAULT_GAINS.items()}},
           target_slices=150, target_mult18=2),
     Block("status_display", "Status display (4 decimal digits, 1 kHz scan)",
-          lambda: StatusDisplay(_CLK_FREQ), {"clk_freq": _CLK_FREQ}),
+          lambda: StatusDisplay(_CLK_FREQ), {"clk_freq": _CLK_FREQ},
+          lut_mapper=CLASSIC_ABC),
     Block("telemetry", "Telemetry: MAVLink v2 scheduler, encoder, UART (57600 baud)",
           lambda: Telemetry(_CONFIG),
           {"clk_freq": _CONFIG.clk_freq, "telemetry_baud": _CONFIG.telemetry_baud,

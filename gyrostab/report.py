@@ -11,8 +11,9 @@ and that lower bound is what the report calls "slices". LUT counts the LUT sites
 takes (LUT1-4, INV and SRL16 one each, distributed RAM one to four). Synthesis flattens the
 hierarchy (synchronisers are submodules) and runs with ``-nowidelut``: ABC's default depth-
 oriented mapping into MUXF5-F8 "wide LUTs" doubled the LUT count of these blocks, and area is
-what the paper's Table 3 compares. Where YoWASP's ABC9 aborts on a netlist, the LUTs are mapped
-by classic ABC instead and the report says so.
+what the paper's Table 3 compares. The blocks on which YoWASP's ABC9 aborts pin classic ABC
+instead (:data:`gyrostab.blocks.CLASSIC_ABC`), and the report says which; a mapper that
+fails stops the report, no other is tried.
 """
 
 import json
@@ -33,7 +34,7 @@ from .blocks import BLOCKS, GROUPS, DEVICES
 from .verilog import signature_ports
 
 
-__all__ = ["DEVICES", "SYNTH_COMMAND", "YOSYS_SCRIPT", "Resources", "count_resources",
+__all__ = ["DEVICES", "SYNTH_COMMAND", "YOSYS_SCRIPT", "SCRIPTS", "Resources", "count_resources",
            "synthesize", "run_report", "render_markdown", "readme_table", "update_readme",
            "write_report"]
 
@@ -41,9 +42,9 @@ __all__ = ["DEVICES", "SYNTH_COMMAND", "YOSYS_SCRIPT", "Resources", "count_resou
 
 SYNTH_COMMAND = "synth_xilinx -family xc3s -flatten -noiopad -noclkbuf -nowidelut"
 YOSYS_SCRIPT = "read_rtlil {il}; " + SYNTH_COMMAND + " -top {top}; tee -q -o {json} stat -json"
-# The same flow with ABC9's LUT mapping (which YoWASP's ABC aborts on for some netlists) done
-# by classic ABC instead: the steps of synth_xilinx's map_luts label, with "abc -lut 4".
-FALLBACK_SCRIPT = (
+# The same flow with ABC9's LUT mapping done by classic ABC, for the blocks that pin it (ABC9
+# aborts on them): the steps of synth_xilinx's map_luts label, with "abc -lut 4".
+CLASSIC_ABC_SCRIPT = (
     "read_rtlil {il}; " + SYNTH_COMMAND + " -top {top} -run :map_luts; "
     "opt_expr -mux_undef -noclkinv; abc -lut 4; clean; "
     "techmap -map +/xilinx/lut_map.v -map +/xilinx/cells_map.v -D LUT_WIDTH=4; "
@@ -116,26 +117,31 @@ def _yosys_command():
     return exe
 
 
-def synthesize(component, name, workdir):
-    """Synthesise ``component`` as module ``name`` in ``workdir``; return its
-    :class:`Resources` and the LUT mapper used (``"abc9"``, or ``"abc"`` where ABC9 failed).
-    The RTLIL and Yosys's statistics stay in ``workdir``."""
+#: The Yosys script of each LUT mapper a block can pin (``Block.lut_mapper``).
+SCRIPTS = {"abc9": YOSYS_SCRIPT, "abc": CLASSIC_ABC_SCRIPT}
+
+
+def synthesize(component, name, workdir, lut_mapper="abc9"):
+    """Synthesise ``component`` as module ``name`` in ``workdir`` with the LUT mapper
+    ``lut_mapper`` (a key of :data:`SCRIPTS`); return its :class:`Resources`. The RTLIL and
+    Yosys's statistics stay in ``workdir``. No other mapper is tried: when Yosys fails, so
+    does this, with the end of Yosys's log."""
+    if lut_mapper not in SCRIPTS:
+        raise ValueError(f"lut_mapper must be one of {', '.join(SCRIPTS)}, not {lut_mapper!r}")
     os.makedirs(workdir, exist_ok=True)
     il, stat = f"{name}.il", f"{name}.stat.json"
     with open(os.path.join(workdir, il), "w") as f:
         f.write(rtlil.convert(component, name=name, ports=signature_ports(component)))
-    errors = []
-    for mapper, script in (("abc9", YOSYS_SCRIPT), ("abc", FALLBACK_SCRIPT)):
-        # YoWASP tools see the working directory only, so paths are relative to it.
-        proc = subprocess.run([_yosys_command(), "-q", "-p",
-                               script.format(il=il, top=name, json=stat)],
-                              capture_output=True, text=True, cwd=workdir)
-        if proc.returncode == 0:
-            with open(os.path.join(workdir, stat)) as f:
-                design = json.load(f)["design"]
-            return count_resources(design["num_cells_by_type"]), mapper
-        errors.append(f"[{mapper}] {proc.stdout}\n{proc.stderr}")
-    raise RuntimeError(f"Yosys failed on {name}:\n" + "\n".join(errors))
+    # YoWASP tools see the working directory only, so paths are relative to it.
+    proc = subprocess.run([_yosys_command(), "-q", "-p",
+                           SCRIPTS[lut_mapper].format(il=il, top=name, json=stat)],
+                          capture_output=True, text=True, cwd=workdir)
+    if proc.returncode != 0:
+        log = (proc.stdout + proc.stderr).strip().splitlines()[-5:]
+        raise RuntimeError(f"Yosys failed on {name} with the {lut_mapper} LUT mapper:\n"
+                           + "\n".join(log))
+    with open(os.path.join(workdir, stat)) as f:
+        return count_resources(json.load(f)["design"]["num_cells_by_type"])
 
 
 def _latency(component):
@@ -147,8 +153,7 @@ def _latency(component):
     return Latency(latency)
 
 
-def _entry(block, component, synthesised):
-    resources, mapper = synthesised
+def _entry(block, component, resources):
     latency = _latency(component)
     entry = {
         "name": block.name,
@@ -160,7 +165,7 @@ def _entry(block, component, synthesised):
         "cells": {k: v for k, v in asdict(resources).items() if k != "other"},
         "other_cells": resources.other,
         "luts": resources.luts,
-        "lut_mapper": mapper,
+        "lut_mapper": block.lut_mapper,
         "slices": resources.slices,
         "utilisation": {
             dev: {"slices_pct": round(100 * resources.slices / s, 1),
@@ -202,7 +207,8 @@ def run_report(workdir, blocks=BLOCKS, jobs=2, groups=GROUPS):
     # in one directory overwrite each other's netlists, and one of them aborts.
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         results = list(pool.map(
-            lambda bc: synthesize(bc[1], bc[0].name, os.path.join(workdir, bc[0].name)),
+            lambda bc: synthesize(bc[1], bc[0].name, os.path.join(workdir, bc[0].name),
+                                  bc[0].lut_mapper),
             zip(blocks, components)))
     entries = [_entry(*bcr) for bcr in zip(blocks, components, results)]
     return {
@@ -285,7 +291,8 @@ def render_markdown(report):
     out += ["", f"Devices: {devices}.", ""]
     fallback = [e["title"] for e in report["blocks"] if e["lut_mapper"] != "abc9"]
     if fallback:
-        out += ["LUT-mapped by classic ABC (`abc -lut 4`) because YoWASP's ABC9 aborted on them: "
+        out += ["LUT-mapped by classic ABC (`abc -lut 4`), pinned because YoWASP's ABC9 aborts "
+                "on them: "
                 + ", ".join(fallback) + ".", ""]
     others = {e["title"]: e["other_cells"] for e in report["blocks"] if e["other_cells"]}
     if others:

@@ -6,9 +6,11 @@ import os
 import pytest
 
 from gyrostab import cli
-from gyrostab.blocks import BLOCKS, GROUPS, Group, block_by_name
+from gyrostab import report as report_module
+from gyrostab.blocks import BLOCKS, GROUPS, CLASSIC_ABC, Group, block_by_name
 from gyrostab.report import (count_resources, run_report, write_report, readme_table,
-                             README_BEGIN, README_END, update_readme, _groups, _latency)
+                             synthesize, README_BEGIN, README_END, update_readme, _groups,
+                             _latency)
 from hdl.fpmath import Latency
 from components import elaborated
 
@@ -74,8 +76,6 @@ def test_float_multiplier_uses_exactly_one_mult18x18(report):
     # Table 3: the float multiply takes one 18x18 multiplier; the adders take none.
     entries = {e["name"]: e for e in report["blocks"]}
     assert entries["float_mul"]["cells"]["mult18"] == 1
-    for name in ("float_mul", "float_add_parallel", "float_add_iterative"):
-        assert entries[name]["lut_mapper"] == "abc9"        # the flow the figures quote
     assert entries["float_add_parallel"]["cells"]["mult18"] == 0
     assert entries["float_add_iterative"]["cells"]["mult18"] == 0
 
@@ -88,6 +88,31 @@ def test_readme_table_is_the_reports(report):
     table = text.split(README_BEGIN, 1)[1].split(README_END, 1)[0].strip()
     assert table == readme_table(report).strip(), \
         "README results are stale: run `gyrostab report --readme README.md`"
+
+
+@pytest.mark.synth
+@pytest.mark.xdist_group("synth")
+def test_each_block_is_mapped_by_its_pinned_mapper(report, tmp_path):
+    pinned = {b.name: b.lut_mapper for b in BLOCKS}
+    assert {e["name"]: e["lut_mapper"] for e in report["blocks"]} == pinned
+    # The float units, the paper's Table 3 rows, are ABC9's figures.
+    assert {pinned[n] for n in ("float_mul", "float_add_parallel", "float_add_iterative")} \
+        == {"abc9"}
+    classic = [b.title for b in BLOCKS if b.lut_mapper == CLASSIC_ABC]
+    write_report(report, str(tmp_path))
+    assert ("pinned because YoWASP's ABC9 aborts on them: " + ", ".join(classic) + ".") \
+        in (tmp_path / "resources.md").read_text()
+
+
+def test_a_failing_mapper_stops_the_synthesis(tmp_path, monkeypatch):
+    # No other mapper is tried: the error names the block and the mapper, with Yosys's log.
+    monkeypatch.setitem(report_module.SCRIPTS, "abc9", "read_rtlil {il}; no_such_pass")
+    with pytest.raises(RuntimeError, match=r"^Yosys failed on float_mul with the abc9 LUT "
+                                           r"mapper:\n.*no_such_pass"):
+        synthesize(block_by_name("float_mul").build(), "float_mul", str(tmp_path))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["float_mul.il"]
+    with pytest.raises(ValueError, match=r"^lut_mapper must be one of abc9, abc, not 'abc8'$"):
+        synthesize(block_by_name("float_mul").build(), "float_mul", str(tmp_path), "abc8")
 
 
 def test_readme_table_prints_exact_latencies_and_bounds():
