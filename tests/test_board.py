@@ -2,6 +2,7 @@
 architectures (ISE itself is not run here), and the pins they place."""
 
 import os
+import shutil
 import subprocess
 
 import pytest
@@ -61,12 +62,20 @@ def test_ise_command(tmp_path, capsys):
     assert "-p xc3s200ft256-4" in (tmp_path / "gyrostab.xst").read_text()
 
 
-def test_ise_defaults_to_the_papers_part(tmp_path):
+@pytest.fixture(scope="module")
+def default_project(tmp_path_factory):
+    """The default ISE project (``build_ise`` with no options), built once for the tests
+    that only read or run it."""
+    path = tmp_path_factory.mktemp("ise")
+    build_ise(str(path))
+    return path
+
+
+def test_ise_defaults_to_the_papers_part(tmp_path, default_project):
     # "7680 slices and 24 dedicated multipliers": the XC3S1000.
     assert main(["ise", "--out", str(tmp_path / "cli")]) == 0
     assert "-p xc3s1000ft256-4" in (tmp_path / "cli" / "gyrostab.xst").read_text()
-    build_ise(str(tmp_path / "api"))
-    assert "-p xc3s1000ft256-4" in (tmp_path / "api" / "gyrostab.xst").read_text()
+    assert "-p xc3s1000ft256-4" in (default_project / "gyrostab.xst").read_text()
 
 
 # trce's summary lines (ISE 14.7 .twr): met, and a 20 ns PERIOD missed by setup errors.
@@ -81,10 +90,10 @@ _TWR = {
 
 
 @pytest.mark.parametrize("met", [True, False], ids=["met", "missed"])
-def test_ise_script_stops_when_timing_fails(tmp_path, met):
+def test_ise_script_stops_when_timing_fails(tmp_path, default_project, met):
     """The generated build script, run with stand-ins for ISE's tools (ISE itself is not
     installed here): bitgen runs only when trce's report has no timing errors."""
-    build_ise(str(tmp_path))
+    shutil.copytree(default_project, tmp_path, dirs_exist_ok=True)
     tools = tmp_path / "tools"
     tools.mkdir()
     (tools / "twr.txt").write_text(_TWR[met])
