@@ -57,6 +57,14 @@ _DEFINES = ["-DVM_COVERAGE=0", "-DVM_SC=0", "-DVM_TRACE=0", "-DVM_TRACE_FST=0",
 # runs faster; its start-up code (initial values, the first settle) with -O0.
 _FAST, _SLOW = "-O1", "-O0"
 _RUNTIME = ("verilated.cpp", "verilated_threads.cpp")
+# The headers every translation unit of a design parses (most of a small design's compile
+# time), precompiled once per cache and optimisation level and included first. GCC uses a
+# precompiled header only when it was built with the same options, and else parses the
+# header itself: the objects are the same either way.
+_PRECOMPILED = "gyrostab_pch.h"
+_PRECOMPILED_TEXT = "".join(f"#include {h}\n" for h in (
+    "<cstdint>", "<cstring>", "<deque>", "<map>", "<vector>", '"verilated.h"',
+    '"verilated_syms.h"'))
 _MAX_WORDS = 64                         # 2048 bits: the widest signal the shim handles
 
 _SHIM = r"""
@@ -419,9 +427,11 @@ def _version():
     return _run(["verilator", "--version"], ".").strip()
 
 
-def _compile(source, output, opt, includes, cwd):
+def _compile(source, output, opt, includes, cwd, *, header=False, precompiled=None):
+    kind = ["-x", "c++-header"] if header else ["-c"]
+    first = ["-include", precompiled] if precompiled else []
     _run(["g++", "-std=c++17", opt, *_FLAGS, *_DEFINES, *[f"-I{i}" for i in includes],
-          "-c", "-o", output, source], cwd)
+          *first, *kind, "-o", output, source], cwd)
 
 
 def _cached(path, make):
@@ -438,18 +448,32 @@ def _cached(path, make):
     return path
 
 
+def _precompiled(runtime, opt):
+    return os.path.join(runtime, opt.lstrip("-"), _PRECOMPILED)
+
+
 def _runtime(cache, jobs):
-    """The Verilator runtime's objects, compiled once per cache."""
+    """The Verilator runtime's objects and the precompiled headers (one per optimisation
+    level: ``O1/`` :data:`_PRECOMPILED` for ``-O1``), compiled once per cache."""
     root = _root()
     version = _version()
-    key = hashlib.sha256(f"{version}\n{root}\n{_FAST}\n{_FLAGS}".encode()).hexdigest()[:16]
+    key = hashlib.sha256(f"{version}\n{root}\n{_FAST}\n{_SLOW}\n{_FLAGS}\n"
+                         f"{_PRECOMPILED_TEXT}".encode()).hexdigest()[:16]
     include = os.path.join(root, "include")
+    includes = [include, os.path.join(include, "vltstd")]
 
     def compile_runtime(work):
+        jobs_list = [(os.path.join(include, name), name.replace(".cpp", ".o"), _FAST, False)
+                     for name in _RUNTIME]
+        for opt in (_FAST, _SLOW):
+            header = _precompiled(work, opt)
+            os.makedirs(os.path.dirname(header))
+            with open(header, "w") as f:
+                f.write(_PRECOMPILED_TEXT)
+            jobs_list.append((header, header + ".gch", opt, True))
         with ThreadPoolExecutor(jobs) as pool:
-            list(pool.map(lambda name: _compile(
-                os.path.join(include, name), name.replace(".cpp", ".o"), _FAST,
-                [include, os.path.join(include, "vltstd")], work), _RUNTIME))
+            list(pool.map(lambda j: _compile(j[0], j[1], j[2], includes, work, header=j[3]),
+                          jobs_list))
 
     return _cached(os.path.join(cache, f"runtime-{key}"), compile_runtime), version
 
@@ -504,8 +528,9 @@ def _verilate(verilog, top, publics, runtime, work, jobs):
     includes = [".", os.path.join(root, "include"), os.path.join(root, "include", "vltstd")]
     jobs_list = [("fast.cpp", _FAST), ("slow.cpp", _SLOW), ("shim.cpp", _FAST)]
     with ThreadPoolExecutor(jobs) as pool:
-        list(pool.map(lambda u: _compile(u[0], u[0].replace(".cpp", ".o"), u[1], includes, obj),
-                      jobs_list))
+        list(pool.map(lambda u: _compile(
+            u[0], u[0].replace(".cpp", ".o"), u[1], includes, obj,
+            precompiled=_precompiled(runtime, u[1])), jobs_list))
     objects = [os.path.join(obj, u.replace(".cpp", ".o")) for u, _ in jobs_list]
     objects += [os.path.join(runtime, n.replace(".cpp", ".o")) for n in _RUNTIME]
     _run(["g++", "-shared", "-o", os.path.join(work, "libmodel.so"), *objects, "-pthread",
