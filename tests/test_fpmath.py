@@ -1,5 +1,5 @@
 """The float units in pysim against the bit-accurate model: corner table, random vectors,
-latency, handshake, parameter errors (the iterative adder's random vectors in Verilator, on its
+latency, handshake, parameter errors (the bit-serial units' random vectors in Verilator, on their
 emitted Verilog, their first ones in pysim too)."""
 
 import random
@@ -234,7 +234,7 @@ def test_fixed_to_float_matches_model(fmt, fixed):
     rng = np.random.default_rng(fixed.width)
     ints = _fixed_vectors(fixed, rng, N_RANDOM)
     dut = ParallelFixedToFloat(fixed, fmt)
-    run = run_stream(dut, [int(v) & ((1 << fixed.width) - 1) for v in ints])
+    run = run_stream(dut, _fixed_inputs(fixed, ints))
     want = pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
     first, count = _mismatches(run.outputs, want, ints, ints)
     assert count == 0, f"{count} mismatches, first: {first}"
@@ -242,13 +242,35 @@ def test_fixed_to_float_matches_model(fmt, fixed):
     assert set(run.latencies) == {dut.latency.cycles} == {4} and dut.latency.exact
 
 
+def _float_words(fmt, fixed, rng):
+    """Corner words, words around the fixed range and its resolution (where saturation and
+    rounding act), and uniform ones."""
+    corners = [w for c in corner_pairs(fmt) for w in c[1:]]
+    exps = rng.integers(max(1, fmt.bias - fixed.frac_bits - 3),
+                        min(fmt.max_exp, fmt.bias + fixed.int_bits + 2) + 1, N_RANDOM // 2)
+    near = [word(fmt, int(rng.integers(2)), int(e), int(rng.integers(1 << fmt.frac_bits)))
+            for e in exps]
+    uniform = rng.integers(0, 1 << fmt.width, N_RANDOM // 2).tolist()
+    return np.array(corners + near + uniform, np.uint64)
+
+
+def _to_fixed_results(fmt, fixed, words):
+    values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
+    return [(int(v) & ((1 << fixed.width) - 1)) | int(s) << fixed.width
+            for v, s in zip(values, saturated)], saturated
+
+
+def _fixed_inputs(fixed, ints):
+    return [int(v) & ((1 << fixed.width) - 1) for v in ints]
+
+
 @pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
-def test_iterative_fixed_to_float_matches_model(fmt, fixed):
+def test_iterative_fixed_to_float_matches_model(fmt, fixed, verilator):
+    # In Verilator (its first conversions in pysim too, below).
     rng = np.random.default_rng(fixed.width + 2)
-    ints = _fixed_vectors(fixed, rng, N_RANDOM // 4)
+    ints = _fixed_vectors(fixed, rng, N_RANDOM)
     dut = IterativeFixedToFloat(fixed, fmt)
-    run = run_stream(dut, [int(v) & ((1 << fixed.width) - 1) for v in ints], valid_prob=0.7,
-                     ready_prob=0.6, seed=5)
+    run = run_stream_verilated(dut, _fixed_inputs(fixed, ints))
     want = pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
     first, count = _mismatches(run.outputs, want, ints, ints)
     assert count == 0, f"{count} mismatches, first: {first}"
@@ -261,23 +283,15 @@ def test_iterative_fixed_to_float_matches_model(fmt, fixed):
 
 @pytest.mark.parametrize("fmt, fixed", CONVERSIONS, ids=CONV_IDS)
 @pytest.mark.parametrize("arch", FLOAT_TO_FIXED)
-def test_float_to_fixed_matches_model(fmt, fixed, arch):
-    rng = np.random.default_rng(fixed.width + 1)
-    corners = [w for c in corner_pairs(fmt) for w in c[1:]]
-    # Words around the fixed range and its resolution, where saturation and rounding act.
-    exps = rng.integers(max(1, fmt.bias - fixed.frac_bits - 3),
-                        min(fmt.max_exp, fmt.bias + fixed.int_bits + 2) + 1, N_RANDOM // 2)
-    near = [word(fmt, int(rng.integers(2)), int(e), int(rng.integers(1 << fmt.frac_bits)))
-            for e in exps]
-    uniform = rng.integers(0, 1 << fmt.width, N_RANDOM // 2).tolist()
-    words = np.array(corners + near + uniform, np.uint64)
-    if arch == "iterative":
-        words = words[::4]                          # pysim time: one shift per cycle
+def test_float_to_fixed_matches_model(fmt, fixed, arch, request):
+    words = _float_words(fmt, fixed, np.random.default_rng(fixed.width + 1))
     dut = FLOAT_TO_FIXED[arch](fmt, fixed)
-    run = run_stream(dut, [int(w) for w in words], ready_prob=0.7 if arch == "iterative" else 1)
-    values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
-    want = [(int(v) & ((1 << fixed.width) - 1)) | int(s) << fixed.width
-            for v, s in zip(values, saturated)]
+    if arch == "parallel":
+        run = run_stream(dut, [int(w) for w in words])
+    else:       # in Verilator (its first conversions in pysim too, below)
+        request.getfixturevalue("verilator")
+        run = run_stream_verilated(dut, [int(w) for w in words])
+    want, saturated = _to_fixed_results(fmt, fixed, words)
     first, count = _mismatches(run.outputs, want, words, words)
     assert count == 0, f"{count} mismatches, first: {first}"
     # Saturation must have been exercised wherever the float range exceeds the fixed one.
@@ -290,6 +304,40 @@ def test_float_to_fixed_matches_model(fmt, fixed, arch):
         shift = np.clip(exp - fmt.bias + fixed.frac_bits + 2, 0, fixed.width + 1)
         assert run.latencies == (shift + 2).tolist()
         assert max(run.latencies) <= dut.latency.cycles == fixed.width + 3
+
+
+# The paper's rate and angle conversions, and the small format's.
+PREFIX_CONVERSIONS = [CONVERSIONS[0], CONVERSIONS[1], CONVERSIONS[6]]
+
+
+@pytest.mark.parametrize("fmt, fixed", PREFIX_CONVERSIONS,
+                         ids=[f"{f.describe()}-{q.describe()}" for f, q in PREFIX_CONVERSIONS])
+def test_iterative_converters_begin_as_in_pysim(fmt, fixed, verilator):
+    """The first 300 conversions of each iterative converter's run above in pysim and in
+    Verilator: the same results after the same cycles."""
+    ints = _fixed_vectors(fixed, np.random.default_rng(fixed.width + 2), N_RANDOM)[:300]
+    words = _float_words(fmt, fixed, np.random.default_rng(fixed.width + 1))[:300]
+    for dut, inputs in ((lambda: IterativeFixedToFloat(fixed, fmt), _fixed_inputs(fixed, ints)),
+                        (lambda: FLOAT_TO_FIXED["iterative"](fmt, fixed),
+                         [int(w) for w in words])):
+        assert run_stream(dut(), inputs) == run_stream_verilated(dut(), inputs)
+
+
+def test_iterative_converters_under_backpressure():
+    """The bit-serial converters with gaps and a slow sink: no result lost, duplicated or
+    reordered, each conversion as many cycles as without them."""
+    fmt, fixed = FloatFormat(6, 18), FixedFormat(4, 28)
+    rng = np.random.default_rng(32)
+    ints = _fixed_vectors(fixed, rng, 600)
+    run = run_stream(IterativeFixedToFloat(fixed, fmt), _fixed_inputs(fixed, ints),
+                     valid_prob=0.7, ready_prob=0.6, seed=5)
+    assert run.outputs == pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
+    assert run.latencies == [fixed.width - abs(int(v)).bit_length() + 3 if v else 3
+                             for v in ints]
+    words = _float_words(fmt, fixed, rng)[::16]
+    run = run_stream(FLOAT_TO_FIXED["iterative"](fmt, fixed), [int(w) for w in words],
+                     valid_prob=0.7, ready_prob=0.6, seed=6)
+    assert run.outputs == _to_fixed_results(fmt, fixed, words)[0]
 
 
 def test_parallel_converters_under_backpressure():
