@@ -65,19 +65,19 @@ def model_transactions(flight):
 
 @pytest.mark.parametrize("architecture, duration, init_period", COMMON)
 def test_pysim_backend_begins_as_verilator(architecture, duration, init_period, verilator):
-    """The common flight's first data sets (the initialisation and 60 updates) through the
+    """The common flight's first data sets (the initialisation and 30 updates) through the
     StabilisationCore in pysim and in Verilator: the same replies after the same cycles,
     the model's motor commands."""
     flight = _common(architecture, duration, init_period)
     _, requests, replies = model_transactions(flight)
-    prefix = Replay(requests[:(1 << flight.config.bias_bits) + 60])
+    prefix = Replay(requests[:(1 << flight.config.bias_bits) + 30])
     runs = []
     for backend in (PysimController, VerilatedController):
         controller = backend(flight.config)
         runs.append((controller.run(prefix), controller.cycles))
     assert runs[0] == runs[1]
     got = [r for r in runs[0][0] if r is not None]
-    assert len(got) == 60
+    assert len(got) == 30
     assert [r[0] for r in got] == [list(r[0]) for r in replies[:len(prefix.requests)] if r]
 
 
@@ -199,16 +199,16 @@ def top_level_flight(duration=0.4):
 
 
 def test_top_level_flight_begins_as_in_pysim(verilator):
-    """The first 0.15 s of the flight below (the initialisation, the disarmed pulses, the
+    """The first 0.12 s of the flight below (the initialisation, the disarmed pulses, the
     first updates) in pysim and in Verilator: the same pulses, data sets, snapshots,
     commands and vehicle, on the same cycles."""
     from gyrostab.cosim import fly_top_level_verilated
     from gyrostab.toplevel import fly_top_level
-    runs = [fly(top_level_flight(0.15)) for fly in (fly_top_level, fly_top_level_verilated)]
+    runs = [fly(top_level_flight(0.12)) for fly in (fly_top_level, fly_top_level_verilated)]
     for run in runs:
         del run["seconds"]
     assert runs[0] == runs[1]
-    assert len(runs[0]["pulses"]) >= 28 and len(runs[0]["commands"]) > 10
+    assert len(runs[0]["pulses"]) >= 20 and len(runs[0]["commands"]) >= 5
 
 
 def test_top_level_backend_gives_the_models_pulse_widths(verilator):

@@ -187,7 +187,8 @@ UNITS = [("add_parallel", ParallelFloatAdd), ("add_iterative", IterativeFloatAdd
 @pytest.mark.parametrize("name, build", UNITS, ids=[u[0] for u in UNITS])
 def test_handshake_gaps_and_backpressure(name, build):
     fmt = FloatFormat(6, 18)
-    a, b, sub = _vectors(fmt, seed=7, n=1500)
+    # The bit-serial adder takes up to 134 cycles an operation: fewer of them.
+    a, b, sub = _vectors(fmt, seed=7, n=500 if name == "add_iterative" else 1500)
     dut = build(fmt)
     run = run_stream(dut, pack_operands(fmt, a, b, sub), valid_prob=0.5, ready_prob=0.4,
                      seed=3, vcd_name=f"handshake_{name}")

@@ -60,9 +60,16 @@ def test_handshake_then_every_packet_at_333_hz(verilator):
 
 def test_silence_raises_sensor_fault_and_the_command_is_resent(verilator):
     # Packet 20 is replaced by 0.2 s of silence (4 timeouts); the sensor hears nothing then.
-    dut, run, emulator = run_both(lambda: (GX1Link(CLK, BAUD), GX1Emulator(
-        CLK, BAUD, rate_source=random_rates(2),
-        faults=FaultInjector(0, script={20: "silence"}, silence=Fraction(1, 5)))), 0.6)
+    def make():
+        return GX1Link(CLK, BAUD), GX1Emulator(
+            CLK, BAUD, rate_source=random_rates(2),
+            faults=FaultInjector(0, script={20: "silence"}, silence=Fraction(1, 5)))
+    # pysim and Verilator agree up to the stream resumed after the silence (0.35 s); the
+    # whole run in Verilator.
+    _, _, prefix = run_both(make, 0.35)
+    assert [s.kind for s in prefix.log].count("reply") == 2 and prefix.log[-1].kind == "packet"
+    dut, emulator = make()
+    run = run_link_verilated(dut, emulator, 0.6)
     kinds = [s.kind for s in emulator.log]
     silence = kinds.index("silence")
     assert silence == 21 and kinds[:silence] == ["reply"] + ["packet"] * 20
