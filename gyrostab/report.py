@@ -289,11 +289,10 @@ def render_markdown(report):
     devices = ", ".join(f"{d}: {v['slices']} slices, {v['mult18']} MULT18X18"
                         for d, v in report["devices"].items())
     out += ["", f"Devices: {devices}.", ""]
-    fallback = [e["title"] for e in report["blocks"] if e["lut_mapper"] != "abc9"]
-    if fallback:
+    classic = [e["title"] for e in report["blocks"] if e["lut_mapper"] != "abc9"]
+    if classic:
         out += ["LUT-mapped by classic ABC (`abc -lut 4`), pinned because YoWASP's ABC9 aborts "
-                "on them: "
-                + ", ".join(fallback) + ".", ""]
+                "on them: " + ", ".join(classic) + ".", ""]
     others = {e["title"]: e["other_cells"] for e in report["blocks"] if e["other_cells"]}
     if others:
         out += ["Cells not counted in the columns above: "
