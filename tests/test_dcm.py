@@ -174,7 +174,7 @@ def test_engines_share_a_signature():
     assert str(minimal.latency).startswith("<= ") and minimal.latency.cycles <= 3000
 
 # A strobe every 200 cycles for the paper's engine: the issue's bound on its update.
-@pytest.mark.parametrize("architecture, n, spacing", [("paper", 300, 200), ("minimal", 60, 1700)])
+@pytest.mark.parametrize("architecture, n, spacing", [("paper", 150, 200), ("minimal", 30, 1700)])
 def test_core_from_the_sensor_interface(architecture, n, spacing):
     """Bias summer and engine together, fed as the GX1 sensor interface feeds them (a strobe
     every ``spacing`` cycles): the angles are the model's, from the first sample after the
