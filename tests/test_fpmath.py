@@ -347,16 +347,13 @@ def test_parallel_converters_under_backpressure():
     fmt, fixed = FloatFormat(6, 18), FixedFormat(4, 28)
     rng = np.random.default_rng(31)
     ints = _fixed_vectors(fixed, rng, 1500)
-    run = run_stream(ParallelFixedToFloat(fixed, fmt), [int(v) & ((1 << fixed.width) - 1)
-                                                        for v in ints],
+    run = run_stream(ParallelFixedToFloat(fixed, fmt), _fixed_inputs(fixed, ints),
                      valid_prob=0.5, ready_prob=0.4, seed=6)
     assert run.outputs == pack_results(fmt, *fpmodel.from_fixed(fmt, fixed, ints, flags=True))
     words = rng.integers(0, 1 << fmt.width, 1500, dtype=np.uint64)
     run = run_stream(ParallelFloatToFixed(fmt, fixed), [int(w) for w in words],
                      valid_prob=0.5, ready_prob=0.4, seed=7)
-    values, saturated = fpmodel.to_fixed(fmt, fixed, words, flags=True)
-    assert run.outputs == [(int(v) & ((1 << fixed.width) - 1)) | int(s) << fixed.width
-                           for v, s in zip(values, saturated)]
+    assert run.outputs == _to_fixed_results(fmt, fixed, words)[0]
 
 
 @pytest.mark.parametrize("implementations, args", [
