@@ -554,12 +554,13 @@ def _errors(log, after):
 
 
 def aiding_flights(names=AIDED_SCENARIOS, kp_factors=KP_FACTORS, kp_duration=60.0,
-                   gate_slopes=GATE_SLOPES, progress=None):
+                   gate_slopes=GATE_SLOPES, progress=None, acceleration_duration=None):
     """The aided scenarios, each flown aided and gyro-only (``rows``: name, aiding, RMS and
     max roll and pitch errors after the bound's start, the bound and whether it holds), and
     the error against kp (``sweep``: the factor, and per case "vibration" and
     "acceleration" the largest roll or pitch RMS and max error) on ``aided-vibration``
-    (its first ``kp_duration`` s) and ``aided-doublets``; ``gate``, the same against the
+    (its first ``kp_duration`` s) and ``aided-doublets`` (its first
+    ``acceleration_duration`` s, all of it by default); ``gate``, the same against the
     acceleration gate's slope k (``slope`` in place of ``factor``)."""
     from dataclasses import replace
     from hdl.params import AidingGains, to_gain
@@ -579,7 +580,8 @@ def aiding_flights(names=AIDED_SCENARIOS, kp_factors=KP_FACTORS, kp_duration=60.
                 progress()
     def cases(entry, gains_of):
         for case, name, duration in (("vibration", "aided-vibration", kp_duration),
-                                     ("acceleration", "aided-doublets", None)):
+                                     ("acceleration", "aided-doublets",
+                                      acceleration_duration)):
             flight, s = load(name, duration=duration)
             flight.config = replace(flight.config,
                                     aiding_gains=gains_of(flight.config.aiding_gains))

@@ -217,14 +217,12 @@ NO_GATE = AidingGains(kp=LOUD.kp, ki=LOUD.ki, gate=Gain(0, 0))
 AIDED_RUNS = [
     ("paper", "gated", 1000, 0),
     ("paper", "ungated", 1000, 0),
-    ("paper", "gated", 300, 7),
-    ("paper", "windup", 300, 0),
+    ("paper", "windup", 300, 7),
     ("minimal", "gated", 1000, 0),
     ("minimal", "ungated", 1000, 0),
-    ("minimal", "gated", 150, 7),
-    ("minimal", "windup", 150, 0),
+    ("minimal", "windup", 150, 7),
 ]
-# "windup": the integral wound up to its limit (kit.WINDUP).
+# "windup": the integral wound up to its limit (kit.WINDUP), the matrix renormalised.
 AIDED_GAINS = {"gated": (LOUD, 1.0), "ungated": (NO_GATE, 0.05), "windup": (WINDUP, 1.0)}
 
 

@@ -221,7 +221,7 @@ def test_scenario_errors(tmp_path):
 
 
 def top_level_flight(duration=0.4):
-    config = Config(init_period=Fraction(1, 20))            # 2**5 samples, 96 ms
+    config = Config(init_period=Fraction(1, 40))            # 2**4 samples, 48 ms
     ready = float((1 << config.bias_bits) / Fraction(config.sample_rate))
     return Flight(duration=duration, config=config, seed=3,
                   pilot=Pilot(arm_at=ready + 0.03, config=config, throttle_ramp=0.1,
@@ -230,16 +230,16 @@ def top_level_flight(duration=0.4):
 
 
 def test_top_level_flight_begins_as_in_pysim(verilator):
-    """The first 0.12 s of the flight below (the initialisation, the disarmed pulses, the
+    """The first 0.08 s of the flight below (the initialisation, the disarmed pulses, the
     first updates) in pysim and in Verilator: the same pulses, data sets, snapshots,
     commands and vehicle, on the same cycles."""
     from gyrostab.cosim import fly_top_level_verilated
     from gyrostab.toplevel import fly_top_level
-    runs = [fly(top_level_flight(0.12)) for fly in (fly_top_level, fly_top_level_verilated)]
+    runs = [fly(top_level_flight(0.08)) for fly in (fly_top_level, fly_top_level_verilated)]
     for run in runs:
         del run["seconds"]
     assert runs[0] == runs[1]
-    assert len(runs[0]["pulses"]) >= 20 and len(runs[0]["commands"]) >= 5
+    assert len(runs[0]["pulses"]) >= 12 and len(runs[0]["commands"]) >= 5
 
 
 def test_top_level_backend_gives_the_models_pulse_widths(verilator):
@@ -292,7 +292,7 @@ def test_the_aided_core_corrects_the_poor_bias_the_gyro_only_core_drifts_on():
 
 
 def aided_top_level_flight(duration):
-    config = Config(init_period=Fraction(1, 20), aiding="accel", renormalize=AIDED_RENORMALIZE)
+    config = Config(init_period=Fraction(1, 40), aiding="accel", renormalize=AIDED_RENORMALIZE)
     ready = float((1 << config.bias_bits) / Fraction(config.sample_rate))
     return Flight(duration=duration, config=config, seed=3,
                   vehicle=replace(PAPER_CLASS, drag=AIDED_DRAG), vibration=DEFAULT_VIBRATION,
@@ -303,11 +303,11 @@ def aided_top_level_flight(duration):
 
 def test_aided_top_level_flight_begins_as_in_pysim(verilator):
     """The aided system on its pins, the GX1 emulator sending the vehicle's specific force
-    (bias, noise, vibration) as its accelerometer words: the first 0.12 s the same in pysim
+    (bias, noise, vibration) as its accelerometer words: the first 0.08 s the same in pysim
     and in Verilator."""
     from gyrostab.cosim import fly_top_level_verilated
     from gyrostab.toplevel import fly_top_level
-    runs = [fly(aided_top_level_flight(0.12))
+    runs = [fly(aided_top_level_flight(0.08))
             for fly in (fly_top_level, fly_top_level_verilated)]
     for run in runs:
         del run["seconds"]

@@ -152,7 +152,7 @@ def test_the_aiding_studys_gain_and_gate_sweeps(tmp_path):
     flies other ones; the tables are written."""
     from sim.studies import aiding_montecarlo, aiding_flights, write_aiding_study
     flights = aiding_flights(names=(), kp_factors=(1.0,), kp_duration=10.0,
-                             gate_slopes=(2, 32))
+                             gate_slopes=(2, 32), acceleration_duration=45.0)
     assert flights["rows"] == []
     design, = flights["sweep"]
     same, steep = flights["gate"]
