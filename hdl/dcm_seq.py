@@ -47,8 +47,8 @@ are shown (so the angles' latency is unchanged and the correction takes cycles t
 would idle in: 175, or about 1200, of a 3 ms frame's 150 000 at 50 MHz): the accelerometer
 words are low-passed as the data set is taken, the correction comes out of the angles'
 converter in fixed point and is added to the next data set's rates as it is taken. On the
-paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 171
-cycles; on the minimal one 49 more instructions (:func:`minimal_program`) over a 32-word
+paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 176
+cycles (both run from one microcode ROM, :class:`_StepSequencer`); on the minimal one 49 more instructions (:func:`minimal_program`) over a 32-word
 register file. The integral is held within :data:`hdl.params.INTEGRAL_LIMIT_EXP`, and
 ``limited`` shows that it reached the limit. A unit of its own beside the engine would need a
 multiplier and an adder more for what the engine's idle units do; the engine's
@@ -595,7 +595,7 @@ class PaperDCMEngine(DCMEngineBase):
 
     def _steps_cycles(self, steps):
         """The cycles of ``steps``: each issues in one cycle and waits for its unit."""
-        unit = {"mul": self._mul_latency.cycles, "mov": 0, "abs": 0, "clamp": 0, "limit": 0,
+        unit = {"mul": self._mul_latency.cycles, "mov": 0, "abs": 1, "clamp": 1, "limit": 1,
                 "cvt": self._cvt.latency.cycles, "fix": self._to_fixed.latency.cycles,
                 "add": self._add.latency.cycles}
         return sum(1 + unit.get(kind, unit["add"]) for kind, *_ in steps)
@@ -646,18 +646,26 @@ class PaperDCMEngine(DCMEngineBase):
             with m.If(result.overflow):
                 m.d.sync += self.overflow.eq(1)
 
+        # The registers and constants of the renormalisation's and the aiding's steps; the
+        # renormalisation's temporaries are the increments', dt's and the new row's.
+        regs = ({f"c{k}": c[k] for k in range(9)} | {f"theta{k}": theta[k] for k in range(3)}
+                | {f"new{k}": new[k] for k in range(2)} | {"dtf": dtf}
+                | dict(zip(("t0", "t1", "t2", "h", "n0", "n1"), theta + [dtf] + new)))
+        consts = {"half": Const(_float_const(fmt, 0.5), fmt.width),
+                  "three": Const(_float_const(fmt, 3.0), fmt.width)}
+        accel = qfix = None
         if self._aiding:
             accel = [Signal(signed(16 + ACCEL_FILTER_SHIFT), name=f"accel{k}")
                      for k in range(3)]
-            aid = {f"{n}{k}": Signal(fmt.width, name=f"aid_{n}{k}")
-                   for n in "aei" for k in range(3)}
             qfix = [Signal(signed(self._angle.width), name=f"correction{k}") for k in range(3)]
-            aid["dts"] = Signal(fmt.width, name="aid_dts")
-            aid_regs = ({f"c{k}": c[k] for k in range(9)} | aid | {"dtf": dtf}
-                        | {f"theta{k}": theta[k] for k in range(3)}
-                        | {f"new{k}": new[k] for k in range(2)})
-            aid_consts = {name: Const(word, fmt.width)
-                          for name, word in self._aid_words.items()}
+            regs |= {f"{n}{k}": Signal(fmt.width, name=f"aid_{n}{k}")
+                     for n in "aei" for k in range(3)}
+            regs["dts"] = Signal(fmt.width, name="aid_dts")
+            consts |= {name: Const(word, fmt.width) for name, word in self._aid_words.items()}
+        seq = None
+        if self._renormalize or self._aiding:
+            seq = self._sequencer(m, regs, consts, muls, add, flag, cvt=cvt, accel=accel,
+                                  to_fixed=to_fixed, fixed=qfix)
 
         # Column ``col`` of I + Theta x, entry i: [[1, -tz, ty], [tz, 1, -tx], [-ty, tx, 1]].
         tx, ty, tz = theta
@@ -703,7 +711,7 @@ class PaperDCMEngine(DCMEngineBase):
                     with m.If(taken == 3):
                         m.d.sync += dtf.eq(self._dt_word(cvt.o.payload.value))
                         if self._aiding:
-                            m.d.sync += aid["dts"].eq(self._dt_word(cvt.o.payload.value))
+                            m.d.sync += regs["dts"].eq(self._dt_word(cvt.o.payload.value))
                         m.next = "THETA"
 
             with m.State("THETA"):
@@ -780,11 +788,8 @@ class PaperDCMEngine(DCMEngineBase):
                             m.next = "EULER"
                             if self._renormalize:
                                 with m.If(due):
-                                    m.next = "RENORM_0"
-
-            if self._renormalize:
-                temps = dict(zip(("t0", "t1", "t2", "h", "n0", "n1"), theta + [dtf] + new))
-                self._renormalization_states(m, muls, add, c, temps, flag)
+                                    m.d.sync += seq.enter("renormalization")
+                                    m.next = "SEQ"
 
             # Roll C32, pitch -C31, yaw C21 through one converter.
             with m.State("EULER"):
@@ -807,114 +812,255 @@ class PaperDCMEngine(DCMEngineBase):
                     m.next = "OUTPUT"
 
             with m.State("OUTPUT"):
-                self._output(m, angles, saturated, count_step,
-                             then="AID_0" if self._aiding else "IDLE")
+                # Then the correction for the next update, from this one's matrix and
+                # accelerometer.
+                if self._aiding:
+                    self._output(m, angles, saturated, [*count_step, *seq.enter("aiding")],
+                                 then="SEQ")
+                else:
+                    self._output(m, angles, saturated, count_step)
 
-            if self._aiding:
-                # The correction for the next update, from this one's matrix and accelerometer.
-                self._step_states(m, PAPER_AIDING, "AID", "IDLE", aid_regs, aid_consts, muls,
-                                  add, flag, cvt=cvt, accel=accel, to_fixed=to_fixed,
-                                  fixed=qfix)
+            if seq is not None:
+                seq.states()
         return m
 
-    def _renormalization_states(self, m, muls, add, c, temps, flag):
-        """The renormalisation on the paper architecture's three multipliers and adder: the
-        steps of :data:`PAPER_RENORMALIZATION` one after the other (states ``RENORM_k``), each
-        its products in lockstep or one sum, then EULER."""
-        fmt = self._fmt
-        regs = {f"c{k}": c[k] for k in range(9)} | temps
-        consts = {"half": Const(_float_const(fmt, 0.5), fmt.width),
-                  "three": Const(_float_const(fmt, 3.0), fmt.width)}
-        self._step_states(m, PAPER_RENORMALIZATION, "RENORM", "EULER", regs, consts, muls,
-                          add, flag)
+    def _sequencer(self, m, regs, consts, muls, add, flag, cvt=None, accel=None,
+                   to_fixed=None, fixed=None):
+        """The step sequencer of the renormalisation and the aiding (with each that is
+        generated): :class:`_StepSequencer` over this engine's units, returning to EULER after
+        the renormalisation and to IDLE after the aiding."""
+        programs = {}
+        if self._renormalize:
+            programs["renormalization"] = (PAPER_RENORMALIZATION, "EULER")
+        if self._aiding:
+            programs["aiding"] = (PAPER_AIDING, "IDLE")
+        if not self._aiding:                    # the renormalisation's steps use neither
+            cvt = to_fixed = None
+        return _StepSequencer(m, self._fmt, programs, regs, consts, muls=muls, add=add,
+                              cvt=cvt, accel=[self._accel_input(x) for x in accel or []],
+                              to_fixed=to_fixed, fixed=fixed, flag=flag,
+                              limited=self.limited if self._aiding else None)
 
-    def _step_states(self, m, steps, prefix, then, regs, consts, muls, add, flag, cvt=None,
-                     accel=None, to_fixed=None, fixed=None):
-        """``steps`` (:data:`PAPER_RENORMALIZATION`'s language) one after the other, in
-        states ``{prefix}_k``, then state ``then``."""
-        fmt = self._fmt
-        sign_bit = 1 << (fmt.width - 1)
-        operand = lambda name: regs[name] if name in regs else consts[name]
-        zero = Const(0, fmt.width)
 
-        def one_unit(issue, take, after, unit, inputs, dst, flagged=True):
-            """A step on one unit: state ``issue`` offers ``inputs``, ``take`` writes the
-            result to ``dst`` (flagging its overflow unless not ``flagged``)."""
-            with m.State(issue):
-                m.d.comb += [unit.i.valid.eq(1), *inputs]
-                with m.If(unit.i.ready):
-                    m.next = take
-            with m.State(take):
-                m.d.comb += unit.o.ready.eq(1)
-                with m.If(unit.o.valid):
-                    if flagged:
-                        flag(unit.o.payload)
-                    m.d.sync += dst.eq(unit.o.payload.value)
-                    m.next = after
+class _Kind(enum.Enum, shape=3):
+    """The kinds of a step of the paper architecture's sequencer."""
+    MUL = 0         # up to three products at once
+    ADD = 1         # one sum (or difference) on the adder
+    CVT = 2         # accelerometer word k on the rate converter
+    FIX = 3         # a0 to the correction's fixed point k on the angles' converter
+    MOV = 4         # up to three copies (a0, a1, a2)
+    ABS = 5         # |a0|
+    CLAMP = 6       # a0 clamped to [0, 1]
+    LIMIT = 7       # a0 held within the integral's limit
 
-        for k, (kind, *args) in enumerate(steps):
-            issue, take = f"{prefix}_{k}", f"{prefix}_{k}_TAKE"
-            after = f"{prefix}_{k + 1}" if k + 1 < len(steps) else then
-            if kind == "mul":
-                products = args[0]
-                with m.State(issue):
-                    for n, mul in enumerate(muls):
-                        a, b = (operand(x) for x in products[n][1:]) if n < len(products) \
-                            else (zero, zero)
-                        m.d.comb += [mul.i.valid.eq(1), mul.i.payload.a.eq(a),
-                                     mul.i.payload.b.eq(b)]
-                    with m.If(muls[0].i.ready):         # in lockstep
-                        m.next = take
-                with m.State(take):
-                    for n, mul in enumerate(muls):
-                        m.d.comb += mul.o.ready.eq(1)
-                    with m.If(muls[0].o.valid):
-                        for (dst, _, _), mul in zip(products, muls):
-                            flag(mul.o.payload)
-                            m.d.sync += regs[dst].eq(mul.o.payload.value)
-                        m.next = after
-            elif kind == "mov":
-                with m.State(issue):
-                    m.d.sync += [regs[dst].eq(regs[src]) for dst, src in args[0]]
-                    m.next = after
-            elif kind == "abs":
-                dst, src = args
-                with m.State(issue):
-                    m.d.sync += regs[dst].eq(regs[src] & (sign_bit - 1))
-                    m.next = after
-            elif kind == "clamp":
-                dst, src = args
-                word = regs[src]
-                exp = word[fmt.frac_bits:fmt.frac_bits + fmt.exp_bits]
-                with m.State(issue):
-                    with m.If(word[-1] | (exp == 0)):
-                        m.d.sync += regs[dst].eq(0)
-                    with m.Elif(exp >= fmt.bias):
-                        m.d.sync += regs[dst].eq(_float_const(fmt, 1))
-                    with m.Else():
-                        m.d.sync += regs[dst].eq(word)
-                    m.next = after
-            elif kind == "limit":
-                dst, src = args
-                held, at_limit = _limit_integral(fmt, regs[src])
-                with m.State(issue):
-                    m.d.sync += regs[dst].eq(held)
-                    with m.If(at_limit):
-                        m.d.sync += self.limited.eq(1)
-                    m.next = after
-            elif kind == "fix":
-                index, src = args               # saturating by design: no flag
-                one_unit(issue, take, after, to_fixed, [to_fixed.i.payload.eq(regs[src])],
-                         fixed[index], flagged=False)
-            elif kind == "cvt":
-                dst, index = args
-                one_unit(issue, take, after, cvt,
-                         [cvt.i.payload.eq(self._accel_input(accel[index]))], regs[dst])
+
+#: The kinds of step that take one register and register their result.
+_ONE_OPERAND = (_Kind.ABS, _Kind.CLAMP, _Kind.LIMIT)
+
+
+class _StepSequencer:
+    """Runs step lists (:data:`PAPER_RENORMALIZATION`'s language) on the paper engine's
+    units from a microcode ROM: each step is assembled into one word of operand selects (per
+    unit input: ``a0``-``a2`` and ``b0``-``b2`` the multipliers', ``a0``-``a2`` also the
+    copies' sources; ``x`` and ``y`` the adder's; ``u`` the one-operand steps'; ``f`` the
+    angles' converter's), destination selects per result
+    (``d0``-``d2``; 0 writes nothing) and the kind. The word of the running step sits in a
+    register, loaded as the step before ends, so that every path starts at a register and
+    passes one multiplexer of a unit input's own sources; a state per step took the
+    aided engine's step decoding into the adder's first stage and 78 MHz (ECP5). The
+    one-operand steps (|a|, the clamp, the limit) register their result, to write it a cycle
+    later: in the same cycle, operand, comparison and write-back were 82 MHz.
+
+    Each step issues in one cycle (state SEQ) and waits for its unit (SEQ_TAKE; the
+    one-operand steps' unit takes one cycle, a copy none), as
+    :meth:`PaperDCMEngine._steps_cycles` counts. ``programs`` maps a name to ``(steps,
+    then)``: ``enter(name)`` gives the statements that start it (with ``m.next = "SEQ"``),
+    and the FSM goes to state ``then`` after its last step. Call :meth:`states` inside the
+    engine's FSM."""
+    _SOURCES = ("a0", "a1", "a2", "b0", "b1", "b2", "x", "y", "u", "f")
+
+    def __init__(self, m, fmt, programs, regs, consts, *, muls, add, cvt, accel, to_fixed,
+                 fixed, flag, limited):
+        self._m, self._fmt = m, fmt
+        self._muls, self._add, self._cvt, self._to_fixed = muls, add, cvt, to_fixed
+        self._accel, self._fixed, self._flag, self._limited = accel, fixed, flag, limited
+        self._thens = [then for _, then in programs.values()]
+        values = regs | consts
+        # Per unit input, its sources in order of first use; per result, its destinations
+        # after "nothing".
+        self._sources = {port: [] for port in self._SOURCES}
+        self._dsts = {f"d{n}": [None] for n in range(3)}
+        fields = [word for steps, _ in programs.values() for word in map(self._fields, steps)]
+        self._kinds = {word["kind"] for word in fields}
+        for word in fields:
+            for port, name in word.items():
+                pool = self._sources.get(port, self._dsts.get(port))
+                if port in self._sources or port in self._dsts:
+                    if not any(values[name] is v for v in pool if v is not None):
+                        pool.append(values[name])
+        self.layout = data.StructLayout(
+            {"kind": _Kind, "sub": 1, "k": 2, "end": range(len(programs) + 1)}
+            | {port: range(max(2, len(pool)))
+               for port, pool in (self._sources | self._dsts).items()})
+        self._starts, words, n = {}, [], 0
+        for end, (name, (steps, _)) in enumerate(programs.items(), 1):
+            self._starts[name] = n
+            for i, word in enumerate(fields[n:n + len(steps)]):
+                words.append(self._encode(word, values, end if i == len(steps) - 1 else 0))
+            n += len(steps)
+        self._words = [Value.cast(self.layout.const(w)) for w in words]
+        self.pc = Signal(range(len(words)), name="step")
+        self.uop = Signal(self.layout, name="step_word")
+        self._write = Signal(3, name="step_write")
+        self._operand = {port: Array(pool)[self.uop[port]]
+                         for port, pool in self._sources.items()}
+        results = self._results()
+        # Each register a step writes, from the results that name it, by the kinds of the
+        # steps that write it there only.
+        for dst, pool in self._dsts.items():
+            n = int(dst[1])
+            for index, reg in enumerate(pool[1:], 1):
+                kinds = [kind for kind in _Kind if any(
+                    word["kind"] == kind and values[word[dst]] is reg
+                    for word in fields if dst in word)]
+                sources = {}                            # kinds by the value they write
+                for kind in kinds:
+                    sources.setdefault(id(results[n][kind]), (results[n][kind], []))[1].append(
+                        kind)
+                (value, _), *others = reversed(sources.values())
+                for other, by in others:
+                    hit = Cat(self.uop.kind == kind for kind in by).any()
+                    value = Mux(hit, other, value)
+                with m.If(self._write[n] & (self.uop[dst] == index)):
+                    m.d.sync += reg.eq(value)
+
+    @staticmethod
+    def _fields(step):
+        kind, *args = step
+        if kind == "mul":
+            word = {"kind": _Kind.MUL}
+            for n, (dst, a, b) in enumerate(args[0]):
+                word |= {f"a{n}": a, f"b{n}": b, f"d{n}": dst}
+        elif kind in ("add", "sub"):
+            dst, a, b = args
+            word = {"kind": _Kind.ADD, "sub": int(kind == "sub"), "x": a, "y": b, "d0": dst}
+        elif kind == "mov":
+            word = {"kind": _Kind.MOV}
+            for n, (dst, src) in enumerate(args[0]):
+                word |= {f"a{n}": src, f"d{n}": dst}
+        elif kind == "fix":
+            index, src = args
+            word = {"kind": _Kind.FIX, "k": index, "f": src}
+        elif kind == "cvt":
+            dst, index = args
+            word = {"kind": _Kind.CVT, "k": index, "d0": dst}
+        else:
+            dst, src = args
+            word = {"kind": _Kind[kind.upper()], "u": src, "d0": dst}
+        return word
+
+    def _encode(self, word, values, end):
+        encoded = {"end": end}
+        for port, value in word.items():
+            pool = self._sources.get(port, self._dsts.get(port))
+            if pool is None:
+                encoded[port] = value
             else:
-                dst, a, b = args
-                one_unit(issue, take, after, add,
-                         [add.i.payload.a.eq(operand(a)), add.i.payload.b.eq(operand(b)),
-                          add.i.payload.sub.eq(kind == "sub")], regs[dst])
+                encoded[port] = next(i for i, v in enumerate(pool)
+                                     if v is not None and v is values[value])
+        return encoded
+
+    def _results(self):
+        """Per result, the value it writes by the running step's kind."""
+        fmt, a = self._fmt, self._operand
+        sign_bit = 1 << (fmt.width - 1)
+        u = a["u"]
+        exp = u[fmt.frac_bits:fmt.frac_bits + fmt.exp_bits]
+        clamped = Mux(u[-1] | (exp == 0), 0, Mux(exp >= fmt.bias, _float_const(fmt, 1), u))
+        held, self._at_limit = _limit_integral(fmt, u)
+        self._one_operand = Signal(fmt.width, name="step_result")
+        self._one_operand_next = Array([u & (sign_bit - 1), clamped, held])[
+            self.uop.kind.as_value() - _Kind.ABS.value]
+        first = {_Kind.MUL: self._muls[0].o.payload.value, _Kind.ADD: self._add.o.payload.value,
+                 _Kind.MOV: a["a0"], **dict.fromkeys(_ONE_OPERAND, self._one_operand)}
+        if self._cvt is not None:
+            first[_Kind.CVT] = self._cvt.o.payload.value
+        return [first] + [{_Kind.MUL: mul.o.payload.value, _Kind.MOV: a[f"a{n}"]}
+                          for n, mul in enumerate(self._muls[1:], 1)]
+
+    def enter(self, name):
+        """The statements that start program ``name`` (with ``m.next = "SEQ"``)."""
+        start = self._starts[name]
+        return [self.pc.eq(start), self.uop.eq(self._words[start])]
+
+    def _advance(self):
+        m = self._m
+        with m.Switch(self.uop.end):
+            with m.Case(0):
+                m.d.sync += [self.pc.eq(self.pc + 1),
+                             self.uop.eq(Array(self._words)[self.pc + 1])]
+                m.next = "SEQ"
+            for end, then in enumerate(self._thens, 1):
+                with m.Case(end):
+                    m.next = then
+
+    def states(self):
+        """States SEQ (issue) and SEQ_TAKE (wait for the unit's result)."""
+        m, uop, op = self._m, self.uop, self._operand
+        muls, add, cvt, to_fixed = self._muls, self._add, self._cvt, self._to_fixed
+        units = {_Kind.MUL: muls[0], _Kind.ADD: add, _Kind.CVT: cvt, _Kind.FIX: to_fixed}
+        units = {kind: unit for kind, unit in units.items() if unit is not None}
+        used = Cat(uop[f"d{n}"] != 0 for n in range(3))
+        with m.State("SEQ"):
+            for n, mul in enumerate(muls):
+                m.d.comb += [mul.i.payload.a.eq(op[f"a{n}"]), mul.i.payload.b.eq(op[f"b{n}"])]
+            m.d.comb += [add.i.payload.a.eq(op["x"]), add.i.payload.b.eq(op["y"]),
+                         add.i.payload.sub.eq(uop.sub)]
+            if cvt is not None:
+                m.d.comb += cvt.i.payload.eq(Array(self._accel)[uop.k])
+            if to_fixed is not None:
+                m.d.comb += to_fixed.i.payload.eq(op["f"])
+            with m.Switch(uop.kind):
+                for kind, unit in units.items():
+                    with m.Case(kind):
+                        for lockstep in (muls if kind == _Kind.MUL else [unit]):
+                            m.d.comb += lockstep.i.valid.eq(1)
+                        with m.If(unit.i.ready):
+                            m.next = "SEQ_TAKE"
+                if any(kind in self._kinds for kind in _ONE_OPERAND):
+                    with m.Case(*_ONE_OPERAND):
+                        m.d.sync += self._one_operand.eq(self._one_operand_next)
+                        if self._limited is not None:
+                            with m.If((uop.kind == _Kind.LIMIT) & self._at_limit):
+                                m.d.sync += self._limited.eq(1)
+                        m.next = "SEQ_TAKE"
+                with m.Case(_Kind.MOV):                 # no unit
+                    m.d.comb += self._write.eq(used)
+                    self._advance()
+        with m.State("SEQ_TAKE"):
+            with m.Switch(uop.kind):
+                for kind, unit in units.items():
+                    with m.Case(kind):
+                        for lockstep in (muls if kind == _Kind.MUL else [unit]):
+                            m.d.comb += lockstep.o.ready.eq(1)
+                        with m.If(unit.o.valid):
+                            if kind == _Kind.FIX:       # saturating by design: no flag
+                                for k, dst in enumerate(self._fixed):
+                                    with m.If(uop.k == k):
+                                        m.d.sync += dst.eq(unit.o.payload.value)
+                            elif kind == _Kind.MUL:
+                                m.d.comb += self._write.eq(used)
+                                for n, mul in enumerate(muls):
+                                    with m.If(used[n]):
+                                        self._flag(mul.o.payload)
+                            else:
+                                m.d.comb += self._write.eq(used)
+                                self._flag(unit.o.payload)
+                            self._advance()
+                if any(kind in self._kinds for kind in _ONE_OPERAND):
+                    with m.Case(*_ONE_OPERAND):
+                        m.d.comb += self._write.eq(used)
+                        self._advance()
 
 
 class MinimalDCMEngine(DCMEngineBase):
