@@ -25,7 +25,7 @@ the other on one pipelined float adder. The matrix sits in registers; the engine
 on the first row and, when a row is done, rotates the rows up and puts the new row last, so
 that no operand needs a row multiplexer. Exactly 175 cycles per update (the units pipelined
 for 100 MHz: :attr:`PaperDCMEngine.latency`). With ``renormalize`` the same units run the
-steps of :data:`PAPER_RENORMALIZATION` after every N-th update, 216 cycles more.
+steps of :data:`PAPER_RENORMALIZATION` after every N-th update, 252 cycles more.
 
 :class:`MinimalDCMEngine` (``"minimal"``) trades time for area: one float multiplier, the
 iterative float adder and converters, and the matrix, increments and temporaries in a 16-word
@@ -47,7 +47,7 @@ are shown (so the angles' latency is unchanged and the correction takes cycles t
 would idle in: 175, or about 1200, of a 3 ms frame's 150 000 at 50 MHz): the accelerometer
 words are low-passed as the data set is taken, the correction comes out of the angles'
 converter in fixed point and is added to the next data set's rates as it is taken. On the
-paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 176
+paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 204
 cycles (both run from one microcode ROM, :class:`_StepSequencer`); on the minimal one 49 more instructions (:func:`minimal_program`) over a 32-word
 register file. The integral is held within :data:`hdl.params.INTEGRAL_LIMIT_EXP`, and
 ``limited`` shows that it reached the limit. A unit of its own beside the engine would need a
@@ -594,11 +594,12 @@ class PaperDCMEngine(DCMEngineBase):
                        + 1)
 
     def _steps_cycles(self, steps):
-        """The cycles of ``steps``: each issues in one cycle and waits for its unit."""
-        unit = {"mul": self._mul_latency.cycles, "mov": 0, "abs": 1, "clamp": 1, "limit": 1,
+        """The cycles of ``steps``: each reads its operands in one cycle, issues in one,
+        waits for its unit and writes in one."""
+        unit = {"mul": self._mul_latency.cycles, "mov": 0, "abs": 0, "clamp": 0, "limit": 0,
                 "cvt": self._cvt.latency.cycles, "fix": self._to_fixed.latency.cycles,
                 "add": self._add.latency.cycles}
-        return sum(1 + unit.get(kind, unit["add"]) for kind, *_ in steps)
+        return sum(3 + unit.get(kind, unit["add"]) for kind, *_ in steps)
 
     @property
     def aiding_latency(self):
@@ -862,22 +863,25 @@ class _StepSequencer:
     """Runs step lists (:data:`PAPER_RENORMALIZATION`'s language) on the paper engine's
     units from a microcode ROM: each step is assembled into one word of operand selects (per
     unit input: ``a0``-``a2`` and ``b0``-``b2`` the multipliers', ``a0``-``a2`` also the
-    copies' sources; ``x`` and ``y`` the adder's; ``u`` the one-operand steps'; ``f`` the
-    angles' converter's), destination selects per result
+    copies' and ``a0`` the one-operand steps' and the angles' converter's; ``x`` and ``y``
+    the adder's), destination selects per result
     (``d0``-``d2``; 0 writes nothing) and the kind. The word of the running step sits in a
     register, loaded as the step before ends, so that every path starts at a register and
     passes one multiplexer of a unit input's own sources; a state per step took the
     aided engine's step decoding into the adder's first stage and 78 MHz (ECP5). The
-    one-operand steps (|a|, the clamp, the limit) register their result, to write it a cycle
-    later: in the same cycle, operand, comparison and write-back were 82 MHz.
+    operands are read into registers of their own, and the results held in registers of
+    their own, each for a cycle: operand selection into the adder's first stage was 86 MHz,
+    a unit's output valid, the step's kind and destination deciding a register's write in
+    one cycle 89 MHz, the one-operand steps' comparisons before the write 83 MHz.
 
-    Each step issues in one cycle (state SEQ) and waits for its unit (SEQ_TAKE; the
-    one-operand steps' unit takes one cycle, a copy none), as
+    Each step reads its operands in one cycle (state SEQ), issues in one (SEQ_ISSUE), waits
+    for its unit (SEQ_TAKE; a copy and the one-operand steps, |a|, the clamp and the limit,
+    have none) and writes its results in one (SEQ_WRITE), as
     :meth:`PaperDCMEngine._steps_cycles` counts. ``programs`` maps a name to ``(steps,
     then)``: ``enter(name)`` gives the statements that start it (with ``m.next = "SEQ"``),
     and the FSM goes to state ``then`` after its last step. Call :meth:`states` inside the
     engine's FSM."""
-    _SOURCES = ("a0", "a1", "a2", "b0", "b1", "b2", "x", "y", "u", "f")
+    _SOURCES = ("a0", "a1", "a2", "b0", "b1", "b2", "x", "y")
 
     def __init__(self, m, fmt, programs, regs, consts, *, muls, add, cvt, accel, to_fixed,
                  fixed, flag, limited):
@@ -911,28 +915,19 @@ class _StepSequencer:
         self._words = [Value.cast(self.layout.const(w)) for w in words]
         self.pc = Signal(range(len(words)), name="step")
         self.uop = Signal(self.layout, name="step_word")
-        self._write = Signal(3, name="step_write")
-        self._operand = {port: Array(pool)[self.uop[port]]
-                         for port, pool in self._sources.items()}
-        results = self._results()
-        # Each register a step writes, from the results that name it, by the kinds of the
-        # steps that write it there only.
+        self._write = Signal(name="step_write")
+        self._operand = {port: Signal(fmt.width, name=f"step_{port}") for port in self._sources}
+        self._read = [self._operand[port].eq(Array(pool)[self.uop[port]])
+                      for port, pool in self._sources.items() if pool]
+        # The results, held for a cycle of their own and then written where the step's word
+        # names them.
+        self._held = [Signal(fmt.width, name=f"step_result{n}") for n in range(3)]
+        self._by_kind = self._results()
         for dst, pool in self._dsts.items():
             n = int(dst[1])
             for index, reg in enumerate(pool[1:], 1):
-                kinds = [kind for kind in _Kind if any(
-                    word["kind"] == kind and values[word[dst]] is reg
-                    for word in fields if dst in word)]
-                sources = {}                            # kinds by the value they write
-                for kind in kinds:
-                    sources.setdefault(id(results[n][kind]), (results[n][kind], []))[1].append(
-                        kind)
-                (value, _), *others = reversed(sources.values())
-                for other, by in others:
-                    hit = Cat(self.uop.kind == kind for kind in by).any()
-                    value = Mux(hit, other, value)
-                with m.If(self._write[n] & (self.uop[dst] == index)):
-                    m.d.sync += reg.eq(value)
+                with m.If(self._write & (self.uop[dst] == index)):
+                    m.d.sync += reg.eq(self._held[n])
 
     @staticmethod
     def _fields(step):
@@ -950,13 +945,13 @@ class _StepSequencer:
                 word |= {f"a{n}": src, f"d{n}": dst}
         elif kind == "fix":
             index, src = args
-            word = {"kind": _Kind.FIX, "k": index, "f": src}
+            word = {"kind": _Kind.FIX, "k": index, "a0": src}
         elif kind == "cvt":
             dst, index = args
             word = {"kind": _Kind.CVT, "k": index, "d0": dst}
         else:
             dst, src = args
-            word = {"kind": _Kind[kind.upper()], "u": src, "d0": dst}
+            word = {"kind": _Kind[kind.upper()], "a0": src, "d0": dst}
         return word
 
     def _encode(self, word, values, end):
@@ -971,22 +966,30 @@ class _StepSequencer:
         return encoded
 
     def _results(self):
-        """Per result, the value it writes by the running step's kind."""
+        """Per result, the value it holds after a step of each kind that has one."""
         fmt, a = self._fmt, self._operand
         sign_bit = 1 << (fmt.width - 1)
-        u = a["u"]
+        u = a["a0"]
         exp = u[fmt.frac_bits:fmt.frac_bits + fmt.exp_bits]
         clamped = Mux(u[-1] | (exp == 0), 0, Mux(exp >= fmt.bias, _float_const(fmt, 1), u))
         held, self._at_limit = _limit_integral(fmt, u)
-        self._one_operand = Signal(fmt.width, name="step_result")
-        self._one_operand_next = Array([u & (sign_bit - 1), clamped, held])[
-            self.uop.kind.as_value() - _Kind.ABS.value]
         first = {_Kind.MUL: self._muls[0].o.payload.value, _Kind.ADD: self._add.o.payload.value,
-                 _Kind.MOV: a["a0"], **dict.fromkeys(_ONE_OPERAND, self._one_operand)}
+                 _Kind.MOV: a["a0"], _Kind.ABS: u & (sign_bit - 1), _Kind.CLAMP: clamped,
+                 _Kind.LIMIT: held}
         if self._cvt is not None:
             first[_Kind.CVT] = self._cvt.o.payload.value
         return [first] + [{_Kind.MUL: mul.o.payload.value, _Kind.MOV: a[f"a{n}"]}
                           for n, mul in enumerate(self._muls[1:], 1)]
+
+    def _hold(self, kinds):
+        """Hold the results of a step of one of ``kinds``."""
+        for held, by_kind in zip(self._held, self._by_kind):
+            values = [(kind, value) for kind, value in by_kind.items() if kind in kinds]
+            if len(values) == 1:
+                self._m.d.sync += held.eq(values[0][1])
+            elif values:
+                self._m.d.sync += held.eq(Array(dict(values).get(kind, 0) for kind in _Kind)[
+                    self.uop.kind])
 
     def enter(self, name):
         """The statements that start program ``name`` (with ``m.next = "SEQ"``)."""
@@ -1005,13 +1008,17 @@ class _StepSequencer:
                     m.next = then
 
     def states(self):
-        """States SEQ (issue) and SEQ_TAKE (wait for the unit's result)."""
+        """States SEQ (read), SEQ_ISSUE, SEQ_TAKE (wait for the unit's result) and
+        SEQ_WRITE."""
         m, uop, op = self._m, self.uop, self._operand
         muls, add, cvt, to_fixed = self._muls, self._add, self._cvt, self._to_fixed
         units = {_Kind.MUL: muls[0], _Kind.ADD: add, _Kind.CVT: cvt, _Kind.FIX: to_fixed}
         units = {kind: unit for kind, unit in units.items() if unit is not None}
-        used = Cat(uop[f"d{n}"] != 0 for n in range(3))
+        no_unit = [kind for kind in (_Kind.MOV, *_ONE_OPERAND) if kind in self._kinds]
         with m.State("SEQ"):
+            m.d.sync += self._read
+            m.next = "SEQ_ISSUE"
+        with m.State("SEQ_ISSUE"):
             for n, mul in enumerate(muls):
                 m.d.comb += [mul.i.payload.a.eq(op[f"a{n}"]), mul.i.payload.b.eq(op[f"b{n}"])]
             m.d.comb += [add.i.payload.a.eq(op["x"]), add.i.payload.b.eq(op["y"]),
@@ -1019,7 +1026,7 @@ class _StepSequencer:
             if cvt is not None:
                 m.d.comb += cvt.i.payload.eq(Array(self._accel)[uop.k])
             if to_fixed is not None:
-                m.d.comb += to_fixed.i.payload.eq(op["f"])
+                m.d.comb += to_fixed.i.payload.eq(op["a0"])
             with m.Switch(uop.kind):
                 for kind, unit in units.items():
                     with m.Case(kind):
@@ -1027,17 +1034,15 @@ class _StepSequencer:
                             m.d.comb += lockstep.i.valid.eq(1)
                         with m.If(unit.i.ready):
                             m.next = "SEQ_TAKE"
-                if any(kind in self._kinds for kind in _ONE_OPERAND):
-                    with m.Case(*_ONE_OPERAND):
-                        m.d.sync += self._one_operand.eq(self._one_operand_next)
+                if no_unit:
+                    with m.Case(*no_unit):
+                        self._hold(no_unit)
                         if self._limited is not None:
                             with m.If((uop.kind == _Kind.LIMIT) & self._at_limit):
                                 m.d.sync += self._limited.eq(1)
-                        m.next = "SEQ_TAKE"
-                with m.Case(_Kind.MOV):                 # no unit
-                    m.d.comb += self._write.eq(used)
-                    self._advance()
+                        m.next = "SEQ_WRITE"
         with m.State("SEQ_TAKE"):
+            used = Cat(uop[f"d{n}"] != 0 for n in range(3))
             with m.Switch(uop.kind):
                 for kind, unit in units.items():
                     with m.Case(kind):
@@ -1048,19 +1053,15 @@ class _StepSequencer:
                                 for k, dst in enumerate(self._fixed):
                                     with m.If(uop.k == k):
                                         m.d.sync += dst.eq(unit.o.payload.value)
-                            elif kind == _Kind.MUL:
-                                m.d.comb += self._write.eq(used)
-                                for n, mul in enumerate(muls):
+                            else:
+                                self._hold([kind])
+                                for n, mul in enumerate(muls if kind == _Kind.MUL else [unit]):
                                     with m.If(used[n]):
                                         self._flag(mul.o.payload)
-                            else:
-                                m.d.comb += self._write.eq(used)
-                                self._flag(unit.o.payload)
-                            self._advance()
-                if any(kind in self._kinds for kind in _ONE_OPERAND):
-                    with m.Case(*_ONE_OPERAND):
-                        m.d.comb += self._write.eq(used)
-                        self._advance()
+                            m.next = "SEQ_WRITE"
+        with m.State("SEQ_WRITE"):
+            m.d.comb += self._write.eq(1)
+            self._advance()
 
 
 class MinimalDCMEngine(DCMEngineBase):
