@@ -25,7 +25,7 @@ the other on one pipelined float adder. The matrix sits in registers; the engine
 on the first row and, when a row is done, rotates the rows up and puts the new row last, so
 that no operand needs a row multiplexer. Exactly 175 cycles per update (the units pipelined
 for 100 MHz: :attr:`PaperDCMEngine.latency`). With ``renormalize`` the same units run the
-steps of :data:`PAPER_RENORMALIZATION` after every N-th update, 252 cycles more.
+steps of :data:`PAPER_RENORMALIZATION` after every N-th update, 288 cycles more.
 
 :class:`MinimalDCMEngine` (``"minimal"``) trades time for area: one float multiplier, the
 iterative float adder and converters, and the matrix, increments and temporaries in a 16-word
@@ -47,7 +47,7 @@ are shown (so the angles' latency is unchanged and the correction takes cycles t
 would idle in: 175, or about 1200, of a 3 ms frame's 150 000 at 50 MHz): the accelerometer
 words are low-passed as the data set is taken, the correction comes out of the angles'
 converter in fixed point and is added to the next data set's rates as it is taken. On the
-paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 204
+paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 237
 cycles (both run from one microcode ROM, :class:`_StepSequencer`); on the minimal one 49 more instructions (:func:`minimal_program`) over a 32-word
 register file. The integral is held within :data:`hdl.params.INTEGRAL_LIMIT_EXP`, and
 ``limited`` shows that it reached the limit. A unit of its own beside the engine would need a

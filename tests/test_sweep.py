@@ -229,7 +229,7 @@ def test_an_aided_point(tmp_path):
     with pytest.raises(ValueError, match="renormalize must be at least 1 with aiding 'accel'"):
         sweep.point_config(unrenormalised)
     cycles = METRICS["cycles"].compute(aided, {})
-    assert (cycles["cycles_per_update"], cycles["aiding_cycles"]) == (175, 176)
+    assert (cycles["cycles_per_update"], cycles["aiding_cycles"]) == (175, 237)
     assert METRICS["cycles"].compute({**aided, "aiding": "none"}, {})["aiding_cycles"] == 0
     drift = METRICS["drift"].compute(aided, spec.metrics["drift"])
     mc = aiding_montecarlo(3, 20.0, seed=0, init_period=50, renormalize_every=16)
