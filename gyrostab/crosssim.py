@@ -15,6 +15,7 @@ time ``k`` (in cycles); an input event of cycle ``c`` is applied at time ``c``, 
 before the next input event.
 """
 
+import bisect
 import os
 import shutil
 import subprocess
@@ -150,7 +151,11 @@ class Trace:
     def status(self, cycle=None):
         """The status at ``cycle`` (the last one by default), as a dict of its fields."""
         cycle = self.cycles - 1 if cycle is None else cycle
-        value = [s for c, _, _, s, _ in self.changes if c <= cycle][-1]
+        k = bisect.bisect_right(self.changes, cycle, key=lambda change: change[0]) - 1
+        return self.decode_status(self.changes[k][3])
+
+    def decode_status(self, value):
+        """A status integer as a dict of its fields."""
         fields, layout = {}, status_layout(aiding=self.aiding)
         for name, member in layout:
             raw = value >> member.offset & ((1 << member.width) - 1)

@@ -5,6 +5,7 @@ the board's pins. The ESC pins and TX equal the system's pysim trace, two cycles
 reset synchroniser's two stages); the LEDs show the status bits the board file assigns them;
 and the seven-segment display, decoded with a font written here, shows the roll angle."""
 
+import bisect
 import math
 import subprocess
 
@@ -12,6 +13,7 @@ import pytest
 
 from boards.spartan3_starter import BoardTop, Spartan3StarterPlatform
 from gyrostab import crosssim
+from gyrostab.verilated import value_at
 from kit import recorded             # the same pysim run, in the same worker
 
 
@@ -77,39 +79,29 @@ def fields(value):
             "anodes": value >> 21 & 0xf}
 
 
-def at_every_cycle(changes, cycles):
-    """The board's values at every cycle, from its change list."""
-    values, k = [], 0
-    for cycle in range(cycles):
-        while k + 1 < len(changes) and changes[k + 1][0] <= cycle:
-            k += 1
-        values.append(changes[k][1])
-    return values
-
-
 @pytest.mark.xdist_group("crosssim-paper")
 def test_board_pins_show_the_system(icarus, tmp_path):
     trace, changes = run_board(tmp_path, switches=0b01)       # SW1-SW0 = 01: roll
-    board = at_every_cycle(changes, trace.cycles + RESET_STAGES)
-    system = at_every_cycle([(c, (esc << 1) | tx | status << 8)
-                             for c, esc, tx, status, _ in trace.changes], trace.cycles)
-    status_of = {c: trace.status(c) for c, *_ in trace.changes}
     led_names = ("sensor_ok", "initialising", "armed", "failsafe", "receiver_ok", "overflow",
                  "saturated")
-    status = None
-    for cycle in range(trace.cycles):
-        if cycle in status_of:
-            status = status_of[cycle]
-        pins = fields(board[cycle + RESET_STAGES])
-        assert pins["tx"] == system[cycle] & 1 and pins["esc"] == system[cycle] >> 1 & 0xf, (
+    # Both sides hold their levels between their changes: every cycle where either changes.
+    cycles = sorted({c - RESET_STAGES for c, _ in changes} | {c for c, *_ in trace.changes})
+    for cycle in (c for c in cycles if 0 <= c < trace.cycles):
+        pins = fields(value_at(changes, cycle + RESET_STAGES))
+        _, esc, tx, status, _ = trace.changes[bisect.bisect_right(
+            trace.changes, cycle, key=lambda change: change[0]) - 1]
+        assert pins["tx"] == tx and pins["esc"] == esc, (
             f"ESC or TX pins differ from the system's at cycle {cycle}")
+        status = trace.decode_status(status)
         want = sum(status[name] << bit for bit, name in enumerate(led_names))
         assert pins["led"] == want, f"LEDs {pins['led']:08b} != {want:08b} at cycle {cycle}"
 
     # The display: the last complete scan, AN3 (the leftmost digit) to AN0; the pins are
     # active low (PinsN).
     shown, point = {}, None
-    for value in board[-4 * SCENARIO.config().clk_freq // 1000:]:
+    end = trace.cycles + RESET_STAGES
+    for value in (value_at(changes, c)
+                  for c in range(end - 4 * SCENARIO.config().clk_freq // 1000, end)):
         pins = fields(value)
         lit = [d for d in range(4) if not pins["anodes"] >> d & 1]
         if len(lit) == 1:
@@ -120,8 +112,9 @@ def test_board_pins_show_the_system(icarus, tmp_path):
     text = "".join(shown[d] for d in (3, 2, 1, 0))
     degrees = float(text[:3].replace(" ", "") + "." + text[3])
     # The value latched within the last 0.1 s (ten conversions a second), to a tenth.
-    recent = [180 / math.pi * s["roll"] / 2 ** 14 for c, s in status_of.items()
+    recent = [180 / math.pi * trace.decode_status(s)["roll"] / 2 ** 14
+              for c, _, _, s, _ in trace.changes
               if c > trace.cycles - 0.12 * SCENARIO.config().clk_freq]
-    recent.append(180 / math.pi * status["roll"] / 2 ** 14)
+    recent.append(180 / math.pi * trace.status()["roll"] / 2 ** 14)
     assert any(abs(degrees - r) <= 0.06 for r in recent), (text, recent)
     assert degrees > 1
