@@ -1027,13 +1027,15 @@ class _StepSequencer:
                 m.d.comb += cvt.i.payload.eq(Array(self._accel)[uop.k])
             if to_fixed is not None:
                 m.d.comb += to_fixed.i.payload.eq(op["a0"])
+            # The units are empty here (every step takes its results before the next issues),
+            # so they are ready: the next state need not wait for the ready that ripples
+            # back from their outputs (the aided system's critical path, 93.75 MHz).
             with m.Switch(uop.kind):
                 for kind, unit in units.items():
                     with m.Case(kind):
                         for lockstep in (muls if kind == _Kind.MUL else [unit]):
                             m.d.comb += lockstep.i.valid.eq(1)
-                        with m.If(unit.i.ready):
-                            m.next = "SEQ_TAKE"
+                        m.next = "SEQ_TAKE"
                 if no_unit:
                     with m.Case(*no_unit):
                         self._hold(no_unit)
