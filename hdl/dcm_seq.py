@@ -48,8 +48,8 @@ would idle in: 175, or about 1200, of a 3 ms frame's 150 000 at 50 MHz): the acc
 words are low-passed as the data set is taken, the correction comes out of the angles'
 converter in fixed point and is added to the next data set's rates as it is taken. On the
 paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 237
-cycles (both run from one microcode ROM, :class:`_StepSequencer`); on the minimal one 49 more instructions (:func:`minimal_program`) over a 32-word
-register file. The integral is held within :data:`hdl.params.INTEGRAL_LIMIT_EXP`, and
+cycles (both from one microcode ROM, :class:`_StepSequencer`); on the minimal one 49 more
+instructions (:func:`minimal_program`) over a 32-word register file. The integral is held within :data:`hdl.params.INTEGRAL_LIMIT_EXP`, and
 ``limited`` shows that it reached the limit. A unit of its own beside the engine would need a
 multiplier and an adder more for what the engine's idle units do; the engine's
 ``aiding_latency`` gives the cycles.
@@ -680,6 +680,10 @@ class PaperDCMEngine(DCMEngineBase):
         def select(entries):
             return Array(entries)[col]
 
+        # The multipliers and the adder are empty whenever a state issues to them (each
+        # result is taken before the next issue; SUM2 takes one as it issues), so no state
+        # waits for their ready: it ripples back from their outputs through the pipeline's
+        # stall, and the aided engine's next state on it was its critical path (93.75 MHz).
         with m.FSM():
             with m.State("IDLE"):
                 m.d.comb += self.i.ready.eq(1)
@@ -719,8 +723,7 @@ class PaperDCMEngine(DCMEngineBase):
                 for k, mul in enumerate(muls):
                     m.d.comb += [mul.i.valid.eq(1), mul.i.payload.a.eq(theta[k]),
                                  mul.i.payload.b.eq(dtf)]
-                with m.If(muls[0].i.ready):     # the multipliers run in lockstep
-                    m.next = "THETA_TAKE"
+                m.next = "THETA_TAKE"           # the multipliers run in lockstep
 
             with m.State("THETA_TAKE"):
                 for k, mul in enumerate(muls):
@@ -737,8 +740,7 @@ class PaperDCMEngine(DCMEngineBase):
                 for k, mul in enumerate(muls):
                     m.d.comb += [mul.i.valid.eq(1), mul.i.payload.a.eq(c[k]),
                                  mul.i.payload.b.eq(select(column[k]))]
-                with m.If(muls[0].i.ready):
-                    m.next = "SUM1"
+                m.next = "SUM1"
             # ... t1 + t2 ...
             with m.State("SUM1"):
                 both = muls[0].o.valid & muls[1].o.valid
@@ -746,10 +748,10 @@ class PaperDCMEngine(DCMEngineBase):
                     add.i.valid.eq(both),
                     add.i.payload.a.eq(muls[0].o.payload.value),
                     add.i.payload.b.eq(muls[1].o.payload.value),
-                    muls[0].o.ready.eq(both & add.i.ready),
-                    muls[1].o.ready.eq(both & add.i.ready),
+                    muls[0].o.ready.eq(both),
+                    muls[1].o.ready.eq(both),
                 ]
-                with m.If(both & add.i.ready):
+                with m.If(both):
                     flag(muls[0].o.payload)
                     flag(muls[1].o.payload)
                     m.next = "SUM2"
@@ -855,16 +857,16 @@ class _Kind(enum.Enum, shape=3):
     LIMIT = 7       # a0 held within the integral's limit
 
 
-#: The kinds of step that take one register and register their result.
+#: The kinds of step that work on one operand without a unit.
 _ONE_OPERAND = (_Kind.ABS, _Kind.CLAMP, _Kind.LIMIT)
 
 
 class _StepSequencer:
     """Runs step lists (:data:`PAPER_RENORMALIZATION`'s language) on the paper engine's
     units from a microcode ROM: each step is assembled into one word of operand selects (per
-    unit input: ``a0``-``a2`` and ``b0``-``b2`` the multipliers', ``a0``-``a2`` also the
-    copies' and ``a0`` the one-operand steps' and the angles' converter's; ``x`` and ``y``
-    the adder's), destination selects per result
+    unit input: ``a0``-``a2`` and ``b0``-``b2`` the multipliers', ``a0`` and ``b0`` also
+    the adder's, ``a0``-``a2`` the copies' and ``a0`` the one-operand steps' and the angles'
+    converter's), destination selects per result
     (``d0``-``d2``; 0 writes nothing) and the kind. The word of the running step sits in a
     register, loaded as the step before ends, so that every path starts at a register and
     passes one multiplexer of a unit input's own sources; a state per step took the
@@ -881,7 +883,7 @@ class _StepSequencer:
     then)``: ``enter(name)`` gives the statements that start it (with ``m.next = "SEQ"``),
     and the FSM goes to state ``then`` after its last step. Call :meth:`states` inside the
     engine's FSM."""
-    _SOURCES = ("a0", "a1", "a2", "b0", "b1", "b2", "x", "y")
+    _SOURCES = ("a0", "a1", "a2", "b0", "b1", "b2")
 
     def __init__(self, m, fmt, programs, regs, consts, *, muls, add, cvt, accel, to_fixed,
                  fixed, flag, limited):
@@ -896,16 +898,15 @@ class _StepSequencer:
         self._dsts = {f"d{n}": [None] for n in range(3)}
         fields = [word for steps, _ in programs.values() for word in map(self._fields, steps)]
         self._kinds = {word["kind"] for word in fields}
+        self._pools = self._sources | self._dsts
         for word in fields:
             for port, name in word.items():
-                pool = self._sources.get(port, self._dsts.get(port))
-                if port in self._sources or port in self._dsts:
-                    if not any(values[name] is v for v in pool if v is not None):
-                        pool.append(values[name])
+                pool = self._pools.get(port)
+                if pool is not None and not any(values[name] is v for v in pool):
+                    pool.append(values[name])
         self.layout = data.StructLayout(
             {"kind": _Kind, "sub": 1, "k": 2, "end": range(len(programs) + 1)}
-            | {port: range(max(2, len(pool)))
-               for port, pool in (self._sources | self._dsts).items()})
+            | {port: range(max(2, len(pool))) for port, pool in self._pools.items()})
         self._starts, words, n = {}, [], 0
         for end, (name, (steps, _)) in enumerate(programs.items(), 1):
             self._starts[name] = n
@@ -913,7 +914,7 @@ class _StepSequencer:
                 words.append(self._encode(word, values, end if i == len(steps) - 1 else 0))
             n += len(steps)
         self._words = [Value.cast(self.layout.const(w)) for w in words]
-        self.pc = Signal(range(len(words)), name="step")
+        self.pc = Signal(range(len(words) + 1), name="step")
         self.uop = Signal(self.layout, name="step_word")
         self._write = Signal(name="step_write")
         self._operand = {port: Signal(fmt.width, name=f"step_{port}") for port in self._sources}
@@ -931,6 +932,7 @@ class _StepSequencer:
 
     @staticmethod
     def _fields(step):
+        """A step's fields, registers and constants by name."""
         kind, *args = step
         if kind == "mul":
             word = {"kind": _Kind.MUL}
@@ -938,7 +940,7 @@ class _StepSequencer:
                 word |= {f"a{n}": a, f"b{n}": b, f"d{n}": dst}
         elif kind in ("add", "sub"):
             dst, a, b = args
-            word = {"kind": _Kind.ADD, "sub": int(kind == "sub"), "x": a, "y": b, "d0": dst}
+            word = {"kind": _Kind.ADD, "sub": int(kind == "sub"), "a0": a, "b0": b, "d0": dst}
         elif kind == "mov":
             word = {"kind": _Kind.MOV}
             for n, (dst, src) in enumerate(args[0]):
@@ -955,26 +957,25 @@ class _StepSequencer:
         return word
 
     def _encode(self, word, values, end):
+        """A step's fields as the ROM's word: registers and constants by their index in the
+        unit input's or the result's pool."""
         encoded = {"end": end}
         for port, value in word.items():
-            pool = self._sources.get(port, self._dsts.get(port))
-            if pool is None:
-                encoded[port] = value
-            else:
-                encoded[port] = next(i for i, v in enumerate(pool)
-                                     if v is not None and v is values[value])
+            pool = self._pools.get(port)
+            encoded[port] = value if pool is None else next(
+                i for i, v in enumerate(pool) if v is values[value])
         return encoded
 
     def _results(self):
         """Per result, the value it holds after a step of each kind that has one."""
         fmt, a = self._fmt, self._operand
         sign_bit = 1 << (fmt.width - 1)
-        u = a["a0"]
-        exp = u[fmt.frac_bits:fmt.frac_bits + fmt.exp_bits]
-        clamped = Mux(u[-1] | (exp == 0), 0, Mux(exp >= fmt.bias, _float_const(fmt, 1), u))
-        held, self._at_limit = _limit_integral(fmt, u)
+        a0 = a["a0"]
+        exp = a0[fmt.frac_bits:fmt.frac_bits + fmt.exp_bits]
+        clamped = Mux(a0[-1] | (exp == 0), 0, Mux(exp >= fmt.bias, _float_const(fmt, 1), a0))
+        held, self._at_limit = _limit_integral(fmt, a0)
         first = {_Kind.MUL: self._muls[0].o.payload.value, _Kind.ADD: self._add.o.payload.value,
-                 _Kind.MOV: a["a0"], _Kind.ABS: u & (sign_bit - 1), _Kind.CLAMP: clamped,
+                 _Kind.MOV: a0, _Kind.ABS: a0 & (sign_bit - 1), _Kind.CLAMP: clamped,
                  _Kind.LIMIT: held}
         if self._cvt is not None:
             first[_Kind.CVT] = self._cvt.o.payload.value
@@ -994,14 +995,14 @@ class _StepSequencer:
     def enter(self, name):
         """The statements that start program ``name`` (with ``m.next = "SEQ"``)."""
         start = self._starts[name]
-        return [self.pc.eq(start), self.uop.eq(self._words[start])]
+        return [self.pc.eq(start + 1), self.uop.eq(self._words[start])]
 
     def _advance(self):
         m = self._m
         with m.Switch(self.uop.end):
             with m.Case(0):
-                m.d.sync += [self.pc.eq(self.pc + 1),
-                             self.uop.eq(Array(self._words)[self.pc + 1])]
+                # ``pc`` is the next step's: the ROM is read on a register.
+                m.d.sync += [self.pc.eq(self.pc + 1), self.uop.eq(Array(self._words)[self.pc])]
                 m.next = "SEQ"
             for end, then in enumerate(self._thens, 1):
                 with m.Case(end):
@@ -1021,15 +1022,13 @@ class _StepSequencer:
         with m.State("SEQ_ISSUE"):
             for n, mul in enumerate(muls):
                 m.d.comb += [mul.i.payload.a.eq(op[f"a{n}"]), mul.i.payload.b.eq(op[f"b{n}"])]
-            m.d.comb += [add.i.payload.a.eq(op["x"]), add.i.payload.b.eq(op["y"]),
+            m.d.comb += [add.i.payload.a.eq(op["a0"]), add.i.payload.b.eq(op["b0"]),
                          add.i.payload.sub.eq(uop.sub)]
             if cvt is not None:
                 m.d.comb += cvt.i.payload.eq(Array(self._accel)[uop.k])
             if to_fixed is not None:
                 m.d.comb += to_fixed.i.payload.eq(op["a0"])
-            # The units are empty here (every step takes its results before the next issues),
-            # so they are ready: the next state need not wait for the ready that ripples
-            # back from their outputs (the aided system's critical path, 93.75 MHz).
+            # The units are empty here, as in the update's states: no wait for their ready.
             with m.Switch(uop.kind):
                 for kind, unit in units.items():
                     with m.Case(kind):
