@@ -148,11 +148,14 @@ class Trace:
                 edges.append((cycle, level))
         return edges
 
+    def change_at(self, cycle):
+        """The entry of ``changes`` in force at ``cycle``."""
+        return self.changes[bisect.bisect_right(self.changes, cycle,
+                                                key=lambda change: change[0]) - 1]
+
     def status(self, cycle=None):
         """The status at ``cycle`` (the last one by default), as a dict of its fields."""
-        cycle = self.cycles - 1 if cycle is None else cycle
-        k = bisect.bisect_right(self.changes, cycle, key=lambda change: change[0]) - 1
-        return self.decode_status(self.changes[k][3])
+        return self.decode_status(self.change_at(self.cycles - 1 if cycle is None else cycle)[3])
 
     def decode_status(self, value):
         """A status integer as a dict of its fields."""

@@ -5,7 +5,6 @@ the board's pins. The ESC pins and TX equal the system's pysim trace, two cycles
 reset synchroniser's two stages); the LEDs show the status bits the board file assigns them;
 and the seven-segment display, decoded with a font written here, shows the roll angle."""
 
-import bisect
 import math
 import subprocess
 
@@ -88,8 +87,7 @@ def test_board_pins_show_the_system(icarus, tmp_path):
     cycles = sorted({c - RESET_STAGES for c, _ in changes} | {c for c, *_ in trace.changes})
     for cycle in (c for c in cycles if 0 <= c < trace.cycles):
         pins = fields(value_at(changes, cycle + RESET_STAGES))
-        _, esc, tx, status, _ = trace.changes[bisect.bisect_right(
-            trace.changes, cycle, key=lambda change: change[0]) - 1]
+        _, esc, tx, status, _ = trace.change_at(cycle)
         assert pins["tx"] == tx and pins["esc"] == esc, (
             f"ESC or TX pins differ from the system's at cycle {cycle}")
         status = trace.decode_status(status)
