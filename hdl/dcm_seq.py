@@ -1013,8 +1013,9 @@ class _StepSequencer:
         SEQ_WRITE."""
         m, uop, op = self._m, self.uop, self._operand
         muls, add, cvt, to_fixed = self._muls, self._add, self._cvt, self._to_fixed
-        units = {_Kind.MUL: muls[0], _Kind.ADD: add, _Kind.CVT: cvt, _Kind.FIX: to_fixed}
-        units = {kind: unit for kind, unit in units.items() if unit is not None}
+        # Each kind's units: the multipliers run in lockstep.
+        units = {_Kind.MUL: muls, _Kind.ADD: [add], _Kind.CVT: [cvt], _Kind.FIX: [to_fixed]}
+        units = {kind: group for kind, group in units.items() if group[0] is not None}
         no_unit = [kind for kind in (_Kind.MOV, *_ONE_OPERAND) if kind in self._kinds]
         with m.State("SEQ"):
             m.d.sync += self._read
@@ -1030,10 +1031,9 @@ class _StepSequencer:
                 m.d.comb += to_fixed.i.payload.eq(op["a0"])
             # The units are empty here, as in the update's states: no wait for their ready.
             with m.Switch(uop.kind):
-                for kind, unit in units.items():
+                for kind, group in units.items():
                     with m.Case(kind):
-                        for lockstep in (muls if kind == _Kind.MUL else [unit]):
-                            m.d.comb += lockstep.i.valid.eq(1)
+                        m.d.comb += [unit.i.valid.eq(1) for unit in group]
                         m.next = "SEQ_TAKE"
                 if no_unit:
                     with m.Case(*no_unit):
@@ -1045,20 +1045,19 @@ class _StepSequencer:
         with m.State("SEQ_TAKE"):
             used = Cat(uop[f"d{n}"] != 0 for n in range(3))
             with m.Switch(uop.kind):
-                for kind, unit in units.items():
+                for kind, group in units.items():
                     with m.Case(kind):
-                        for lockstep in (muls if kind == _Kind.MUL else [unit]):
-                            m.d.comb += lockstep.o.ready.eq(1)
-                        with m.If(unit.o.valid):
+                        m.d.comb += [unit.o.ready.eq(1) for unit in group]
+                        with m.If(group[0].o.valid):
                             if kind == _Kind.FIX:       # saturating by design: no flag
                                 for k, dst in enumerate(self._fixed):
                                     with m.If(uop.k == k):
-                                        m.d.sync += dst.eq(unit.o.payload.value)
+                                        m.d.sync += dst.eq(group[0].o.payload.value)
                             else:
                                 self._hold([kind])
-                                for n, mul in enumerate(muls if kind == _Kind.MUL else [unit]):
+                                for n, unit in enumerate(group):
                                     with m.If(used[n]):
-                                        self._flag(mul.o.payload)
+                                        self._flag(unit.o.payload)
                             m.next = "SEQ_WRITE"
         with m.State("SEQ_WRITE"):
             m.d.comb += self._write.eq(1)
