@@ -122,9 +122,29 @@ def test_a_failing_mapper_stops_the_synthesis(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match=r"^Yosys failed on float_mul with the abc9 LUT "
                                            r"mapper:\n.*no_such_pass"):
         synthesize(block_by_name("float_mul").build(), "float_mul", str(tmp_path))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["float_mul.il"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["float_mul.il", "xc3s_cells_xtra.v"]
     with pytest.raises(ValueError, match=r"^lut_mapper must be one of abc9, abc, not 'abc8'$"):
         synthesize(block_by_name("float_mul").build(), "float_mul", str(tmp_path), "abc8")
+
+
+@pytest.mark.synth
+def test_the_black_boxes_read_change_no_figure(tmp_path, monkeypatch):
+    """Each block reads only the Spartan-3 block RAMs of cells_xtra.v; synth_xilinx's own
+    "begin", which reads all of it, gives the same cells, with either LUT mapper."""
+    ours = {name: synthesize(block_by_name(name).build(), name, str(tmp_path / "ours"),
+                             block_by_name(name).lut_mapper)
+            for name in ("gx1_parser", "status_display")}
+    assert ours["gx1_parser"].bram == 1 and block_by_name("status_display").lut_mapper == "abc"
+    synth = report_module.SYNTH_COMMAND
+    monkeypatch.setitem(report_module.SCRIPTS, "abc9",
+                        "read_rtlil {il}; " + synth + " -top {top}; tee -q -o {json} stat -json")
+    monkeypatch.setitem(report_module.SCRIPTS, "abc", report_module.CLASSIC_ABC_SCRIPT.replace(
+        report_module._BEGIN, "read_rtlil {il}; ").replace("-run prepare:", "-run :"))
+    assert report_module.SCRIPTS["abc"].startswith("read_rtlil {il}; " + synth + " -top {top} "
+                                                   "-run :map_luts; ")
+    for name, resources in ours.items():
+        assert synthesize(block_by_name(name).build(), name, str(tmp_path / "full"),
+                          block_by_name(name).lut_mapper) == resources
 
 
 def test_readme_table_prints_exact_latencies_and_bounds():
