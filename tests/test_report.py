@@ -2,6 +2,7 @@
 
 import json
 import os
+from dataclasses import asdict
 
 import pytest
 
@@ -128,13 +129,13 @@ def test_a_failing_mapper_stops_the_synthesis(tmp_path, monkeypatch):
 
 
 @pytest.mark.synth
-def test_the_black_boxes_read_change_no_figure(tmp_path, monkeypatch):
+@pytest.mark.xdist_group("synth")
+def test_the_black_boxes_read_change_no_figure(report, tmp_path, monkeypatch):
     """Each block reads only the Spartan-3 block RAMs of cells_xtra.v; synth_xilinx's own
-    "begin", which reads all of it, gives the same cells, with either LUT mapper."""
-    ours = {name: synthesize(block_by_name(name).build(), name, str(tmp_path / "ours"),
-                             block_by_name(name).lut_mapper)
-            for name in ("gx1_parser", "status_display")}
-    assert ours["gx1_parser"].bram == 1 and block_by_name("status_display").lut_mapper == "abc"
+    "begin", which reads all of it, gives the report's cells, with either LUT mapper."""
+    ours = {e["name"]: e["cells"] for e in report["blocks"]
+            if e["name"] in ("gx1_parser", "status_display")}
+    assert ours["gx1_parser"]["bram"] == 1 and block_by_name("status_display").lut_mapper == "abc"
     synth = report_module.SYNTH_COMMAND
     monkeypatch.setitem(report_module.SCRIPTS, "abc9",
                         "read_rtlil {il}; " + synth + " -top {top}; tee -q -o {json} stat -json")
@@ -142,9 +143,10 @@ def test_the_black_boxes_read_change_no_figure(tmp_path, monkeypatch):
         report_module._BEGIN, "read_rtlil {il}; ").replace("-run prepare:", "-run :"))
     assert report_module.SCRIPTS["abc"].startswith("read_rtlil {il}; " + synth + " -top {top} "
                                                    "-run :map_luts; ")
-    for name, resources in ours.items():
-        assert synthesize(block_by_name(name).build(), name, str(tmp_path / "full"),
-                          block_by_name(name).lut_mapper) == resources
+    for name, cells in ours.items():
+        full = synthesize(block_by_name(name).build(), name, str(tmp_path / name),
+                          block_by_name(name).lut_mapper)
+        assert {k: v for k, v in asdict(full).items() if k in cells} == cells
 
 
 def test_readme_table_prints_exact_latencies_and_bounds():
