@@ -88,11 +88,21 @@ class Resources:
     def luts(self):
         return self.lut1 + self.lut2 + self.lut3 + self.lut4 + self.lut_other
 
+    def _terms(self):
+        return {"LUT": math.ceil(self.luts / 2), "FF": math.ceil(self.ff / 2),
+                "MUXF5": self.muxf5, "MUXF6-8": self.muxf6 + self.muxf7 + self.muxf8,
+                "carry": math.ceil(self.muxcy / 2)}
+
     @property
     def slices(self):
         """Lower-bound slice estimate (formula in the module docstring)."""
-        return max(math.ceil(self.luts / 2), math.ceil(self.ff / 2), self.muxf5,
-                   self.muxf6 + self.muxf7 + self.muxf8, math.ceil(self.muxcy / 2))
+        return max(self._terms().values())
+
+    @property
+    def bound(self):
+        """The terms of the formula that give :attr:`slices` (what bounds the block), joined
+        by " = " when several do."""
+        return " = ".join(name for name, v in self._terms().items() if v == self.slices)
 
 
 def count_resources(cells):
@@ -189,6 +199,7 @@ def _entry(block, component, resources):
         "luts": resources.luts,
         "lut_mapper": block.lut_mapper,
         "slices": resources.slices,
+        "bound": resources.bound,
         "utilisation": {
             dev: {"slices_pct": round(100 * resources.slices / s, 1),
                   "mult18_pct": round(100 * resources.mult18 / mu, 1)}
@@ -258,21 +269,24 @@ def _target_cell(entry):
 
 
 def readme_table(report):
-    """The short results table of the README (block, slices, MULT18X18, cycles, paper)."""
+    """The short results table of the README (block, slices and what bounds them, LUT and FF,
+    MULT18X18, BRAM, cycles, paper, target)."""
     lines = [
-        "| block | slices (Yosys est.) | MULT18X18 | BRAM | latency (cycles) "
-        "| paper Table 3 slices / MULT | target |",
-        "|---|---:|---:|---:|---:|---|---|",
+        "| block | slices (Yosys est.) | bound by | LUT / FF | MULT18X18 | BRAM "
+        "| latency (cycles) | paper Table 3 slices / MULT | target |",
+        "|---|---:|---|---:|---:|---:|---:|---|---|",
     ]
     for e in report["blocks"]:
         paper = e["paper"]
         paper_txt = "" if paper is None else f"{paper['slices']} / {paper['mult18']}"
         lat = e["latency_cycles"]
         lat_txt = "" if lat is None else str(Latency(lat, e["latency_exact"]))
-        lines.append(f"| {e['title']} | {e['slices']} | {e['cells']['mult18']} | "
+        lines.append(f"| {e['title']} | {e['slices']} | {e['bound']} | "
+                     f"{e['luts']} / {e['cells']['ff']} | {e['cells']['mult18']} | "
                      f"{e['cells']['bram']} | {lat_txt} | {paper_txt} | {_target_cell(e)} |")
     for g in report.get("groups", []):
-        lines.append(f"| *sum:* {g['title']} | {g['slices']} | | | | | {_target_cell(g)} |")
+        lines.append(f"| *sum:* {g['title']} | {g['slices']} | | | | | | | "
+                     f"{_target_cell(g)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -32,6 +32,15 @@ def test_slice_estimate_formula():
     assert count_resources({"RAM16X1D": 3, "RAM16X1S": 1, "SRL16E": 1}).luts == 8
 
 
+def test_the_bound_names_the_terms_that_give_the_slices():
+    assert count_resources({"LUT4": 10, "LUT1": 1, "FDRE": 4}).bound == "LUT"
+    assert count_resources({"LUT2": 2, "FDRE": 7, "FDSE": 2}).bound == "FF"
+    assert count_resources({"LUT2": 2, "MUXF5": 9}).bound == "MUXF5"
+    assert count_resources({"MUXF6": 2, "MUXF7": 3, "MUXF8": 1}).bound == "MUXF6-8"
+    assert count_resources({"MUXCY": 7, "XORCY": 7}).bound == "carry"
+    assert count_resources({"LUT4": 6, "FDRE": 5, "MUXCY": 2}).bound == "LUT = FF"
+
+
 def test_groups_sum_the_blocks_they_name():
     entries = [{"name": "a", "slices": 7}, {"name": "b", "slices": 5}]
     groups = [Group("a+b", ("a", "b"), 12), Group("a only", ("a",), 6),
@@ -151,13 +160,14 @@ def test_the_black_boxes_read_change_no_figure(report, tmp_path, monkeypatch):
 
 def test_readme_table_prints_exact_latencies_and_bounds():
     def entry(title, cycles, exact):
-        return {"title": title, "slices": 1, "cells": {"mult18": 0, "bram": 0}, "paper": None,
-                "target": None, "latency_cycles": cycles, "latency_exact": exact}
+        return {"title": title, "slices": 1, "bound": "FF", "luts": 1,
+                "cells": {"mult18": 0, "bram": 0, "ff": 2}, "paper": None, "target": None,
+                "latency_cycles": cycles, "latency_exact": exact}
     table = readme_table({"blocks": [entry("exact", 97, True), entry("bound", 2717, False),
                                      entry("none", None, None)]})
-    assert table.splitlines()[2:] == ["| exact | 1 | 0 | 0 | 97 |  |  |",
-                                      "| bound | 1 | 0 | 0 | <= 2717 |  |  |",
-                                      "| none | 1 | 0 | 0 |  |  |  |"]
+    assert table.splitlines()[2:] == ["| exact | 1 | FF | 1 / 2 | 0 | 0 | 97 |  |  |",
+                                      "| bound | 1 | FF | 1 / 2 | 0 | 0 | <= 2717 |  |  |",
+                                      "| none | 1 | FF | 1 / 2 | 0 | 0 |  |  |  |"]
 
 
 def test_latencies_reach_the_report():
