@@ -7,7 +7,8 @@ MUXF5, one wider MUXF (F6/F7/F8) and a two-bit carry chain, so a design needs at
 
     slices >= max(ceil(LUT / 2), ceil(FF / 2), MUXF5, MUXF6 + MUXF7 + MUXF8, ceil(MUXCY / 2))
 
-and that lower bound is what the report calls "slices". LUT counts the LUT sites every cell
+and that lower bound is what the report calls "slices", with the term that gives it (its
+"bound": what a smaller design of the block has to save). LUT counts the LUT sites every cell
 takes (LUT1-4, INV and SRL16 one each, distributed RAM one to four). Synthesis flattens the
 hierarchy (synchronisers are submodules) and runs with ``-nowidelut``: ABC's default depth-
 oriented mapping into MUXF5-F8 "wide LUTs" doubled the LUT count of these blocks, and area is
