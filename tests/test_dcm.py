@@ -214,14 +214,17 @@ def test_core_from_the_sensor_interface(architecture, n, spacing):
 # thousand updates move the matrix well away from the gyro-only one.
 LOUD = AidingGains(kp=Gain(1, -1), ki=Gain(1, -2), gate=DEFAULT_AIDING_GAINS.gate)
 NO_GATE = AidingGains(kp=LOUD.kp, ki=LOUD.ki, gate=Gain(0, 0))
-AIDED_RUNS = [
+# Each case's model run (some 4 s for 1000 aided updates) is made once: the tests that read
+# it share a pytest-xdist worker (their group), and aided_case's cache.
+AIDED_RUNS = [pytest.param(*run, id="-".join(map(str, run)), marks=pytest.mark.xdist_group(
+    f"aided-{run[1]}-{run[2]}")) for run in [
     ("paper", "gated", 1000, 0),
     ("paper", "ungated", 1000, 0),
     ("paper", "windup", 300, 7),
     ("minimal", "gated", 1000, 0),
     ("minimal", "ungated", 1000, 0),
     ("minimal", "windup", 150, 7),
-]
+]]
 # "windup": the integral wound up to its limit (kit.WINDUP), the matrix renormalised.
 AIDED_GAINS = {"gated": (LOUD, 1.0), "ungated": (NO_GATE, 0.05), "windup": (WINDUP, 1.0)}
 
@@ -247,7 +250,7 @@ def aided_engine(architecture, gate, renormalize):
                       aiding="accel", aiding_gains=AIDED_GAINS[gate][0])
 
 
-@pytest.mark.parametrize("architecture, gate, n, renormalize", AIDED_RUNS, ids=str)
+@pytest.mark.parametrize("architecture, gate, n, renormalize", AIDED_RUNS)
 def test_aided_engine_begins_as_in_pysim(architecture, gate, n, renormalize, verilator):
     corrected, dt, accel, c, *_ = aided_case(gate, n, renormalize)
     prefix = 12 if architecture == "paper" else 6
@@ -267,7 +270,7 @@ def test_aided_engine_begins_as_in_pysim(architecture, gate, n, renormalize, ver
         assert max(waits[1:]) <= dut.aiding_latency.cycles
 
 
-@pytest.mark.parametrize("architecture, gate, n, renormalize", AIDED_RUNS, ids=str)
+@pytest.mark.parametrize("architecture, gate, n, renormalize", AIDED_RUNS)
 def test_aided_engine_matches_the_model(architecture, gate, n, renormalize, verilator):
     corrected, dt, accel, c, angles, w, at_limit = aided_case(gate, n, renormalize)
     # What the case is for: the gate at 0, between and at 1, or always 1; the integral at its
