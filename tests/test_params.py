@@ -5,7 +5,7 @@ from fractions import Fraction
 
 import pytest
 
-from components import rejection
+from components import elaborated, rejection
 from hdl.formats import FloatFormat
 from hdl.params import Config, stick_scale, COUNT, count_scale, rate_scale
 from hdl.top import Gyrostab
@@ -83,7 +83,7 @@ def test_config_reaches_the_blocks():
                gx1_timeout=Fraction(1, 5), esc_min=Fraction(9, 10_000),
                esc_span_width=Fraction(12, 10_000), receiver_timeout=Fraction(1, 5),
                telemetry=False)        # 57600 baud is 2.1 % off at 1 MHz
-    top = Gyrostab(c)
+    top = elaborated(Gyrostab(c))
     assert top.telemetry_block is None
     assert (top.arming.sensor_grace_cycles, top.arming.throttle_low_cycles,
             top.arming.switch_on_cycles) == (100_000, 1200, 1600)

@@ -134,7 +134,8 @@ def test_a_failing_mapper_stops_the_synthesis(tmp_path, monkeypatch):
         synthesize(block_by_name("float_mul").build(), "float_mul", str(tmp_path))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["float_mul.il", "xc3s_cells_xtra.v"]
     with pytest.raises(ValueError, match=r"^lut_mapper must be one of abc9, abc, not 'abc8'$"):
-        synthesize(block_by_name("float_mul").build(), "float_mul", str(tmp_path), "abc8")
+        synthesize(elaborated(block_by_name("float_mul").build()), "float_mul", str(tmp_path),
+                   "abc8")
 
 
 @pytest.mark.synth

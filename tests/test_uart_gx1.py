@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from components import rejection
+from components import elaborated, rejection
 from gyrostab.verilated import VerilatedModel
 from hdl.uart_gx1 import GX1PacketParser, GX1SensorInterface
 from hdl.params import WORDS
@@ -226,7 +226,7 @@ def test_sensor_interface_conversions(kwargs):
 
 
 def test_sensor_interface_defaults_are_the_papers():
-    dut = GX1SensorInterface()
+    dut = elaborated(GX1SensorInterface())
     assert dut.rate_gain == 17 and dut.rate_frac_bits == 16        # 17 x 2**-16 rad/s
     assert (dut.tick_scale, dut.time_scale_bits) == (3, 10)         # Table 2: 2.93 ms
 
