@@ -10,7 +10,7 @@ import pytest
 from sim.pysim import simulate, transact
 from streams import run_stream, run_stream_verilated
 
-from components import rejection
+from components import elaborated, rejection
 from hdl.control import ControlLaw
 from sim.control import ControlModel
 from hdl.params import ControlGains, Gain, StickMapping, stick_mapping, to_gain, stick_scale
@@ -112,7 +112,7 @@ def test_law_in_pysim_is_the_verilog(gains, verilator):
 
 
 def test_latency_is_well_inside_the_frame():
-    dut = ControlLaw(GAIN_SETS["lead"], STICKS[50_000])
+    dut = elaborated(ControlLaw(GAIN_SETS["lead"], STICKS[50_000]))
     # One to see the input; 9 loads of 4 cycles (fetch, select, limit, write), 42 products
     # of 4 (fetch, read, multiply, accumulate) and 18 results written; 3 ms at 50 MHz is
     # 150 000 cycles.

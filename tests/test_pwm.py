@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from sim.pysim import simulate
 
-from components import rejection
+from components import elaborated, rejection
 from gyrostab.crosssim import PulseReader
 from hdl.pwm import PWMMode, PWMOutputs, ReceiverCapture
 from hdl.params import Config
@@ -118,7 +118,7 @@ def test_pwm_span_at_its_edge():
 
 
 def test_pwm_defaults_are_the_papers():
-    dut = PWMOutputs()
+    dut = elaborated(PWMOutputs())
     assert (dut.clk_freq, dut.period_cycles, dut.min_cycles, dut.span_cycles) == (
         50_000_000, 1_000_000, 50_000, 50_000)        # 1/50 000 of the variable part
     assert dut.disarmed_cycles == dut.failsafe_cycles == 50_000
