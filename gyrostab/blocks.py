@@ -150,6 +150,9 @@ def make_blocks(config=Config()):
         if system.aiding != "none":
             title = title.replace(" DCM", " DCM, accelerometer-aided")
             params.update(aiding=system.aiding, renormalize=system.renormalize)
+        if not system.telemetry:
+            title = title.replace(" (", ", without the telemetry downlink (")
+            params["telemetry"] = False
         return Block(name, title, lambda: Gyrostab(system), params, **targets)
 
     return [

@@ -168,7 +168,7 @@ def _config(args):
     from hdl.formats import FloatFormat
     from hdl.params import Config
     fields = {"fmt": FloatFormat(args.exp_bits, args.man_bits), "clk_freq": args.clk_freq,
-              **_aiding_fields(args)}
+              "telemetry": getattr(args, "telemetry", True), **_aiding_fields(args)}
     if getattr(args, "architecture", None):
         fields["architecture"] = args.architecture
     try:
@@ -224,11 +224,15 @@ def _verilog(args):
 
 
 def _report(args):
+    from hdl.params import Config
     from .report import README_BEGIN, README_END, run_report, write_report, update_readme, \
         readme_table
     if args.readme:
         if args.block:
             raise CLIError("--readme needs the whole report; drop --block")
+        if args.architecture or _config(args) != Config():
+            raise CLIError("--readme needs the default configuration, whose figures the table "
+                           "shows; drop the configuration options")
         with open(args.readme) as f:
             text = f.read()
         if README_BEGIN not in text or README_END not in text:
@@ -419,6 +423,7 @@ def _ise(args):
     for name in names:
         print(os.path.join(args.out, name))
     aided = "" if args.aiding == "none" else f", {args.aiding}-aided"
+    aided += "" if config.telemetry else ", without the telemetry downlink"
     print(f"ISE 14.7 project for the Spartan-3 Starter Board ({args.part}, {args.architecture} "
           f"DCM{aided}, {args.exp_bits}/{args.man_bits} float): run build_gyrostab.sh (or .bat) in "
           f"{args.out} with ISE's settings sourced")
@@ -684,6 +689,9 @@ def _add_config_options(p, architecture_help):
                                             "paper's)")
     p.add_argument("--architecture", choices=("paper", "minimal"), **architecture_help)
     _add_aiding_option(p)
+    p.add_argument("--no-telemetry", dest="telemetry", action="store_false",
+                   help="the whole system without the MAVLink telemetry downlink (default: "
+                        "with it)")
 
 
 def _add_aiding_option(p, default="none", what="the attitude core's aiding"):
@@ -738,6 +746,8 @@ def build_parser():
     p.add_argument("--readme", metavar="FILE", type=_input_file, default=None,
                    help="also refresh the results table between the markers in FILE")
     _add_block_option(p)
+    _add_config_options(p, {"default": None, "help": "only this DCM architecture's engines "
+                                                     "and systems (default: both)"})
     _add_progress_option(p)
 
     _add_table2(_command(sub, "table2", _table2, "print the paper's Table 2 (time scale "

@@ -50,6 +50,12 @@ BAD = [
                                       "markers"),
     ("report --readme marked.md --block float_mul --out r",
      "gyrostab report: --readme needs the whole report; drop --block"),
+    ("report --readme marked.md --no-telemetry --out r",
+     "gyrostab report: --readme needs the default configuration, whose figures the table "
+     "shows; drop the configuration options"),
+    ("report --readme marked.md --architecture minimal --out r",
+     "gyrostab report: --readme needs the default configuration, whose figures the table "
+     "shows; drop the configuration options"),
     # table2 and study timescale
     ("table2 --tick-period -1", "gyrostab table2: error: argument --tick-period: must be a "
                                 "positive number of seconds"),

@@ -171,6 +171,21 @@ def test_readme_table_prints_exact_latencies_and_bounds():
                                       "| none | 1 | FF | 1 / 2 | 0 | 0 |  |  |  |"]
 
 
+def test_the_report_of_the_systems_without_the_downlink():
+    """``gyrostab report --no-telemetry`` synthesises the systems of Config(telemetry=False),
+    and says so; the default is the README's registry."""
+    parser = cli.build_parser()
+    blocks = cli._blocks(parser.parse_args(["report", "--no-telemetry", "--block",
+                                            "gyrostab_paper", "--block", "gyrostab_minimal"]))
+    for block in blocks:
+        top = elaborated(block.build())
+        assert top.telemetry_block is None and not top.config.telemetry
+        assert block.params["telemetry"] is False and "without the telemetry" in block.title
+    default = cli._blocks(parser.parse_args(["report"]))
+    assert [(b.name, b.title, b.params) for b in default] == \
+        [(b.name, b.title, b.params) for b in BLOCKS]
+
+
 def test_latencies_reach_the_report():
     # An exact latency, a bound, and a plain number of cycles (exact).
     assert [_latency(elaborated(block_by_name(name).build())) for name in
