@@ -678,6 +678,11 @@ def _add_block_option(parser):
                         help="only this block; repeatable (default: every registered block)")
 
 
+#: ``--architecture`` of the commands over the whole registry: a filter, both by default.
+_EITHER_ARCHITECTURE = {"default": None,
+                        "help": "only this DCM architecture's engines and systems (default: both)"}
+
+
 def _add_config_options(p, architecture_help):
     p.add_argument("--exp-bits", metavar="N", type=_integer(*_EXP_BITS), default=6,
                    help="the float format's exponent bits (default: %(default)s, the paper's)")
@@ -732,8 +737,7 @@ def build_parser():
                  "engines and systems.")
     _add_out(p, "build/verilog")
     _add_block_option(p)
-    _add_config_options(p, {"default": None, "help": "only this DCM architecture's engines "
-                                                     "and systems (default: both)"})
+    _add_config_options(p, _EITHER_ARCHITECTURE)
     _add_progress_option(p)
 
     p = _command(sub, "report", _report,
@@ -746,8 +750,7 @@ def build_parser():
     p.add_argument("--readme", metavar="FILE", type=_input_file, default=None,
                    help="also refresh the results table between the markers in FILE")
     _add_block_option(p)
-    _add_config_options(p, {"default": None, "help": "only this DCM architecture's engines "
-                                                     "and systems (default: both)"})
+    _add_config_options(p, _EITHER_ARCHITECTURE)
     _add_progress_option(p)
 
     _add_table2(_command(sub, "table2", _table2, "print the paper's Table 2 (time scale "
