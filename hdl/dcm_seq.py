@@ -49,10 +49,10 @@ words are low-passed as the data set is taken, the correction comes out of the a
 converter in fixed point and is added to the next data set's rates as it is taken. On the
 paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 237
 cycles (both from one microcode ROM, :class:`_StepSequencer`); on the minimal one 49 more
-instructions (:func:`minimal_program`) over a 32-word register file. The integral is held within :data:`hdl.params.INTEGRAL_LIMIT_EXP`, and
-``limited`` shows that it reached the limit. A unit of its own beside the engine would need a
-multiplier and an adder more for what the engine's idle units do; the engine's
-``aiding_latency`` gives the cycles.
+instructions (:func:`minimal_program`) over a 32-word register file. The integral is held
+within :data:`hdl.params.INTEGRAL_LIMIT_EXP`, and ``limited`` shows that it reached the
+limit. A unit of its own beside the engine would need a multiplier and an adder more for
+what the engine's idle units do; the engine's ``aiding_latency`` gives the cycles.
 """
 
 from fractions import Fraction
