@@ -21,8 +21,9 @@ left = T + u_roll - u_yaw, each limited to the ESC command range. :mod:`sim.cont
 equations, the fixed-point formats and the bit-accurate model; :mod:`sim.gains` the design.
 
 Hardware: one MULT18X18 and one accumulator run a 51-step program per sensor update from a
-ROM, on a 14-word register file in distributed RAM (the inputs, the lead states and the
-sticks' centre; results overwrite inputs already used). A step takes several registered
+ROM in a block RAM (each step's constant in its word), on a 14-word register file in
+distributed RAM (the inputs, the lead states and the sticks' centre; results overwrite inputs
+already used). A step takes several registered
 cycles, one per stage (fetch, operand read, product, accumulation, write; for a load: fetch,
 selection, limit, write), with no overlap
 between steps, so that no stage waits on another's combinational path and no step can see a
@@ -39,7 +40,7 @@ accumulator shifted right by S: the paper's "multipliers and shift operations", 
 
 from typing import NamedTuple, Optional
 
-from amaranth.hdl import Module, Signal, Mux, Const, Array, Cat, Value, signed, unsigned
+from amaranth.hdl import Module, Signal, Mux, Array, signed, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
@@ -179,8 +180,6 @@ class ControlLaw(wiring.Component):
     _INPUTS = _WORDS[:9]
     # The loads that limit the sticks: to the deflection's range, and the throttle's.
     _CLAMP = {"stick_roll": 1, "stick_pitch": 1, "stick_yaw": 1, "stick_throttle": 2}
-    _CONSTANTS = ("one", "stick", "yaw_stick", "lead_gain", "lead_zero", "lead_pole", "rate",
-                  "yaw")
 
     def _program(self):
         """The steps, each a :class:`Load` or a :class:`Mac`."""
@@ -243,9 +242,9 @@ class ControlLaw(wiring.Component):
         sticks = self._sticks
         program = self._program()
         rom_layout = data.StructLayout({
-            "load": 1, "clamp": 2, "word": range(len(self._WORDS)),
-            "constant": range(len(self._CONSTANTS)), "negate": 1, "first": 1, "old": 1,
-            "mix": 1, "write": 1, "dst": range(len(self._WORDS)), "motor": 1, "last": 1})
+            "load": 1, "clamp": 2, "word": range(len(self._WORDS)), "k": signed(STATE_BITS),
+            "first": 1, "old": 1, "mix": 1, "write": 1, "dst": range(len(self._WORDS)),
+            "motor": 1, "last": 1})
         rows = []
         for n, step in enumerate(program):
             row = {"last": n == len(program) - 1}
@@ -254,10 +253,11 @@ class ControlLaw(wiring.Component):
                            clamp=self._CLAMP.get(step.word, 0))
             else:
                 write = step.write
-                row.update(word=self._word(step.source),
-                           constant=self._CONSTANTS.index(step.constant),
-                           negate=int(step.negate), first=int(step.first), old=int(step.old),
-                           write=write is not None)
+                # A subtraction is a product by -k, so that the multiplier takes the sign
+                # and the accumulator only ever adds.
+                k = self._constants[step.constant]
+                row.update(word=self._word(step.source), k=-k if step.negate else k,
+                           first=int(step.first), old=int(step.old), write=write is not None)
                 # Every motor's sum, and no other, starts with the throttle times one.
                 row["mix"] = step.first and step.source == "throttle" and step.constant == "one"
                 if write and write.startswith("motor"):
@@ -265,18 +265,24 @@ class ControlLaw(wiring.Component):
                 elif write:
                     row["dst"] = self._word(write)
             rows.append(row)
-        m.submodules.program = rom = Memory(shape=rom_layout, depth=len(rows), init=rows)
+        # The program in a block RAM (as LUTs it took about 100, Yosys), read on the program
+        # counter's next value, so that its output is the step at ``pc`` in every cycle.
+        m.submodules.program = rom = Memory(shape=rom_layout, depth=len(rows), init=rows,
+                                            attrs={"rom_style": "block"})
         init = [0] * len(self._WORDS)
         init[self._WORDS.index("centre")] = sticks.centre
         m.submodules.rf = rf = Memory(shape=signed(STATE_BITS), depth=len(self._WORDS),
                                       init=init)
         pc = Signal(range(len(program)))
-        fetch = rom.read_port(domain="comb")
+        pc_next = Signal.like(pc)
+        fetch = rom.read_port()
         read = rf.read_port(domain="comb")
         write = rf.write_port()
         # The step being run, registered: every stage below starts from a register.
         step = Signal(rom_layout)
-        m.d.comb += [fetch.addr.eq(pc), read.addr.eq(step.word), write.addr.eq(step.dst)]
+        m.d.comb += [pc_next.eq(pc), fetch.addr.eq(pc_next), read.addr.eq(step.word),
+                     write.addr.eq(step.dst)]
+        m.d.sync += pc.eq(pc_next)
 
         clear = Signal()
         motors = [Signal(unsigned(bits_for(span)), name=f"motor{n}") for n in range(4)]
@@ -291,17 +297,9 @@ class ControlLaw(wiring.Component):
         limited = Signal(signed(STATE_BITS))
         load_value = Mux(step.clamp == 2, (limited - sticks.low) << fr, limited)
 
-        # The constants and their negations: a subtraction is a product by -k, so that the
-        # multiplier takes the sign and the accumulator only ever adds.
-        constants = [self._constants[name] for name in self._CONSTANTS]
-        width = len(Value.cast(step.constant))
-        padded = constants + [0] * ((1 << width) - len(constants))
-        table = Array([Const(sign * c, signed(STATE_BITS)) for sign in (1, -1)
-                       for c in padded])
-        # The multiplier's operands and product, each a register (the MULT18X18 alone in
-        # its cycle).
+        # The multiplier's operands (the constant is the step's own field) and product, each
+        # a register (the MULT18X18 alone in its cycle).
         x = Signal(signed(STATE_BITS))
-        k = Signal(signed(STATE_BITS))
         product = Signal(signed(2 * STATE_BITS))
         # The accumulator starts at half a unit of its result, so that the shift that takes
         # the result rounds it half up.
@@ -324,7 +322,8 @@ class ControlLaw(wiring.Component):
         with m.FSM():
             with m.State("IDLE"):
                 with m.If(self.i.valid):
-                    m.d.sync += [pc.eq(0), saturated.eq(0), clear.eq(i.clear)]
+                    m.d.comb += pc_next.eq(0)
+                    m.d.sync += [saturated.eq(0), clear.eq(i.clear)]
                     m.next = "FETCH"
             with m.State("FETCH"):
                 m.d.sync += step.eq(fetch.data)
@@ -333,7 +332,6 @@ class ControlLaw(wiring.Component):
                 m.d.sync += [
                     loaded.eq(Array([i.roll, i.pitch, i.p, i.q, i.r, *i.sticks])[step.word]),
                     x.eq(Mux(step.old & clear, 0, read.data)),
-                    k.eq(table[Cat(step.constant, step.negate)]),
                 ]
                 m.next = "MULTIPLY"
             with m.State("MULTIPLY"):
@@ -343,23 +341,23 @@ class ControlLaw(wiring.Component):
                             Mux((step.clamp != 0) & (loaded > hi), hi, loaded)))
                     m.next = "LOAD"
                 with m.Else():
-                    m.d.sync += product.eq(x * k)
+                    m.d.sync += product.eq(x * step.k)
                     m.next = "ACCUMULATE"
             with m.State("LOAD"):
                 # The input stays on i until its last word is loaded: then it is taken.
                 m.d.comb += [write.data.eq(load_value), write.en.eq(1),
                              self.i.ready.eq(step.word == len(self._INPUTS) - 1)]
-                m.d.sync += pc.eq(pc + 1)
+                m.d.comb += pc_next.eq(pc + 1)
                 m.next = "FETCH"
             with m.State("ACCUMULATE"):
                 m.d.sync += acc.eq(Mux(step.first, start, acc) + product)
                 with m.If(step.write):
                     m.next = "WRITE"
                 with m.Else():
-                    m.d.sync += pc.eq(pc + 1)
+                    m.d.comb += pc_next.eq(pc + 1)
                     m.next = "FETCH"
             with m.State("WRITE"):
-                m.d.sync += pc.eq(pc + 1)
+                m.d.comb += pc_next.eq(pc + 1)
                 with m.If(step.motor):
                     for n in range(4):
                         with m.If(step.dst == n):

@@ -915,6 +915,12 @@ class _StepSequencer:
             n += len(steps)
         self._words = [Value.cast(self.layout.const(w)) for w in words]
         self.pc = Signal(range(len(words) + 1), name="step")
+        # The microcode in a block RAM, read on ``pc``: a step takes at least three cycles,
+        # so the word at ``pc`` is out by the time the step before it ends.
+        m.submodules.step_program = rom = Memory(shape=self.layout, depth=len(words),
+                                                 init=words, attrs={"rom_style": "block"})
+        self._fetch = rom.read_port()
+        m.d.comb += self._fetch.addr.eq(self.pc)
         self.uop = Signal(self.layout, name="step_word")
         self._write = Signal(name="step_write")
         self._operand = {port: Signal(fmt.width, name=f"step_{port}") for port in self._sources}
@@ -1001,8 +1007,8 @@ class _StepSequencer:
         m = self._m
         with m.Switch(self.uop.end):
             with m.Case(0):
-                # ``pc`` is the next step's: the ROM is read on a register.
-                m.d.sync += [self.pc.eq(self.pc + 1), self.uop.eq(Array(self._words)[self.pc])]
+                # ``pc`` is the next step's.
+                m.d.sync += [self.pc.eq(self.pc + 1), self.uop.eq(self._fetch.data)]
                 m.next = "SEQ"
             for end, then in enumerate(self._thens, 1):
                 with m.Case(end):
