@@ -13,6 +13,7 @@ lowers the processes completely (``proc``: multiplexers and flip-flops), so the 
 continuous assignments and clocked blocks only and simulates the same everywhere.
 """
 
+import hashlib
 import os
 import re
 
@@ -27,7 +28,12 @@ from . import __version__
 
 
 __all__ = ["signature_ports", "convert", "convert_with_names", "portable_sources",
-           "rtlil_to_verilog", "header", "emit_verilog"]
+           "rtlil_to_verilog", "header", "emit_verilog", "CACHE_VARIABLE"]
+
+
+#: The environment variable naming a directory that keeps conversions, by their Yosys script
+#: and Yosys's version (unset: every conversion runs Yosys).
+CACHE_VARIABLE = "GYROSTAB_VERILOG_CACHE"
 
 
 #: Attributes that only mean something to Amaranth (as ``strip_internal_attrs`` removes them).
@@ -66,7 +72,26 @@ def rtlil_to_verilog(text, strip_internal_attrs=False):
         script += [f"attrmap {removes}", f"attrmap -modattr {removes}"]
     # Without -norename: Yosys's internal names ($procmux$N) would name Verilog functions.
     script.append("write_verilog")
-    return find_yosys(lambda version: version >= (0, 40)).run(["-q", "-"], "\n".join(script))
+    return _run_cached("\n".join(script))
+
+
+def _run_cached(script):
+    yosys = find_yosys(lambda version: version >= (0, 40))
+    cache = os.environ.get(CACHE_VARIABLE)
+    if not cache:
+        return yosys.run(["-q", "-"], script)
+    key = hashlib.sha256(f"{yosys.__name__} {yosys.version()}\n{script}".encode()).hexdigest()
+    path = os.path.join(cache, key[:32] + ".v")
+    if os.path.exists(path):
+        with open(path) as f:
+            return f.read()
+    text = yosys.run(["-q", "-"], script)
+    os.makedirs(cache, exist_ok=True)
+    partial = f"{path}.{os.getpid()}"
+    with open(partial, "w") as f:
+        f.write(text)
+    os.replace(partial, path)           # whole or not at all, for a process reading it
+    return text
 
 
 def signature_ports(component):

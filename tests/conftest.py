@@ -5,7 +5,8 @@ import os
 import pytest
 
 from gyrostab.crosssim import SimulatorMissing, require
-from gyrostab.verilated import CACHE_VARIABLE
+from gyrostab.verilated import CACHE_VARIABLE as VERILATOR_CACHE
+from gyrostab.verilog import CACHE_VARIABLE as VERILOG_CACHE
 
 
 def _simulator(name):
@@ -26,16 +27,20 @@ def shared_directory(tmp_path_factory, name):
 
 
 @pytest.fixture(scope="session", autouse=True)
-def verilator_cache(tmp_path_factory):
-    """Verilator builds are shared by the whole run: a design (the hash of its Verilog) is
-    built once, whichever worker needs it first (gyrostab.verilated locks the cache)."""
-    previous = os.environ.get(CACHE_VARIABLE)
-    os.environ[CACHE_VARIABLE] = str(shared_directory(tmp_path_factory, "verilator"))
+def build_caches(tmp_path_factory):
+    """Verilator builds and Verilog conversions are shared by the whole run: a design (the
+    hash of its Verilog) is built once, whichever worker needs it first (gyrostab.verilated
+    locks the cache), and an RTLIL text is converted once."""
+    caches = {VERILATOR_CACHE: "verilator", VERILOG_CACHE: "verilog"}
+    previous = {variable: os.environ.get(variable) for variable in caches}
+    for variable, name in caches.items():
+        os.environ[variable] = str(shared_directory(tmp_path_factory, name))
     yield
-    if previous is None:
-        del os.environ[CACHE_VARIABLE]
-    else:
-        os.environ[CACHE_VARIABLE] = previous
+    for variable, value in previous.items():
+        if value is None:
+            del os.environ[variable]
+        else:
+            os.environ[variable] = value
 
 
 @pytest.fixture

@@ -15,9 +15,11 @@ import numpy as np
 import pytest
 
 from gyrostab.blocks import BLOCKS
+from gyrostab import verilog
 from gyrostab.verilog import convert, emit_verilog, portable_sources
 from hdl.fpmath import (FloatFormat, FixedFormat, ParallelFloatAdd, IterativeFloatAdd, FloatMul,
                         ParallelFixedToFloat, ParallelFloatToFixed)
+from hdl.uart import UARTTransmitter
 from hdl.uart_gx1 import GX1Link
 from hdl.dcm_seq import dcm_engine
 from linkrun import BAUD, CLK, run_link, run_cycles, random_rates
@@ -59,6 +61,26 @@ def test_source_locations_are_portable():
             'site-packages/amaranth/lib/stream.py:50.3-50.9"\n')
     assert portable_sources(text.replace("/home/a/gyrostab", str(ROOT))) == (
         'attribute \\src "hdl/uart.py:82|amaranth/lib/stream.py:50.3-50.9"\n')
+
+
+def test_a_kept_conversion_is_yosys_own(tmp_path, monkeypatch):
+    """With a cache, a design's Verilog is kept by its Yosys script and read back instead of
+    running Yosys again; it is what Yosys gives without one, and another design is not
+    mistaken for it."""
+    monkeypatch.delenv(verilog.CACHE_VARIABLE, raising=False)     # the run's own cache
+    fresh = convert(UARTTransmitter(5))
+    monkeypatch.setenv(verilog.CACHE_VARIABLE, str(tmp_path / "kept"))
+    assert convert(UARTTransmitter(5)) == fresh
+    assert len(list((tmp_path / "kept").iterdir())) == 1
+    yosys = verilog.find_yosys(lambda version: version >= (0, 40))
+
+    def no_yosys(*args, **kwargs):
+        raise AssertionError("Yosys ran for a kept conversion")
+    with monkeypatch.context() as patch:
+        patch.setattr(yosys, "run", no_yosys)
+        assert convert(UARTTransmitter(5)) == fresh
+    other = convert(UARTTransmitter(6))
+    assert other != fresh and len(list((tmp_path / "kept").iterdir())) == 2
 
 
 def test_the_verilog_is_the_same_from_every_checkout(tmp_path):
