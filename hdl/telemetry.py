@@ -318,6 +318,8 @@ class Telemetry(wiring.Component):
                 with m.Case(k):
                     m.d.comb += fixed.eq(v)
         width = Signal(max(self._stick_bits, self._esc_bits))
+        picked = Signal.like(width)         # registered: the multiplexer and the offset's
+                                            # sum in one cycle were a critical path
         widths = [s.sticks[k] for k in range(5)] + [s.esc[k] for k in range(4)]
         with m.Switch(arg[:4]):
             for k, v in enumerate(widths):
@@ -445,11 +447,8 @@ class Telemetry(wiring.Component):
                                      shifts.eq(0), frac14.eq(arg < 3), pc.eq(pc + 1)]
                         m.next = "FLOAT"
                     with m.Case(Op.USEC):
-                        offset = Mux(arg >= 5, self._esc_min * p + q // 2, q // 2)
-                        scaled = sum(width << b for b in range(p.bit_length()) if p >> b & 1)
-                        m.d.sync += [quotient.eq(scaled + offset), remainder.eq(0),
-                                     rounds.eq(dividend_bits if q > 1 else 0), pc.eq(pc + 1)]
-                        m.next = "DIVIDE"
+                        m.d.sync += [picked.eq(width), pc.eq(pc + 1)]
+                        m.next = "SCALE"
             with m.State("LOAD"):                  # its word is registered,
                 m.d.comb += building.eq(1)
                 m.d.sync += raw_word.eq(raw_r.data)
@@ -469,6 +468,13 @@ class Telemetry(wiring.Component):
                     m.next = "WRITE"
                 with m.Else():
                     m.d.sync += [norm.eq(norm << 1), shifts.eq(shifts + 1)]
+            with m.State("SCALE"):                 # the width picked a cycle before
+                m.d.comb += building.eq(1)
+                offset = Mux(arg >= 5, self._esc_min * p + q // 2, q // 2)
+                scaled = sum(picked << b for b in range(p.bit_length()) if p >> b & 1)
+                m.d.sync += [quotient.eq(scaled + offset), remainder.eq(0),
+                             rounds.eq(dividend_bits if q > 1 else 0)]
+                m.next = "DIVIDE"
             with m.State("DIVIDE"):
                 m.d.comb += building.eq(1)
                 with m.If(rounds == 0):
