@@ -20,22 +20,22 @@ front = T + u_pitch + u_yaw, right = T - u_roll - u_yaw, back = T - u_pitch + u_
 left = T + u_roll - u_yaw, each limited to the ESC command range. :mod:`sim.control` holds the
 equations, the fixed-point formats and the bit-accurate model; :mod:`sim.gains` the design.
 
-Hardware: one MULT18X18 and one accumulator run a 51-step program per sensor update from a
-ROM in a block RAM (each step's constant in its word), on a 14-word register file in
-distributed RAM (the inputs, the lead states and the sticks' centre; results overwrite inputs
-already used). A step takes several registered
-cycles, one per stage (fetch, operand read, product, accumulation, write; for a load: fetch,
-selection, limit, write), with no overlap
-between steps, so that no stage waits on another's combinational path and no step can see a
-result before it is written (the frame's 150 000 cycles leave ample time; in one cycle per
-step, ROM, register file, multiplier and accumulator were the system's critical path). The
-inputs are loaded one word per step while the input waits on ``i`` (the sticks limited to
-their range as they pass); then
-differences, products and the mixer's sums all go through the multiplier (a sum as products
-by one), with one rounding and saturation per result: the accumulator starts at half a unit,
-so the final shift rounds. Every gain alpha x 2**beta becomes the 17-bit constant
-alpha x 2**(beta + S), with S the largest right shift among the gains, and every result the
-accumulator shifted right by S: the paper's "multipliers and shift operations", one of each.
+Hardware: one MULT18X18 and one accumulator run a 51-step program per sensor update from
+a ROM in a block RAM (each step's constant in its word), on a 14-word register file in
+distributed RAM (the inputs, the lead states and the sticks' centre; results overwrite
+inputs already used). A step takes several registered cycles, one per stage (fetch,
+operand read, product, accumulation, write; for a load: fetch, selection, limit, write),
+with no overlap between steps, so that no stage waits on another's combinational path
+and no step can see a result before it is written (the frame's 150 000 cycles leave
+ample time; in one cycle per step, ROM, register file, multiplier and accumulator were
+the system's critical path). The inputs are loaded one word per step while the input
+waits on ``i`` (the sticks limited to their range as they pass); then differences,
+products and the mixer's sums all go through the multiplier (a sum as products by one),
+with one rounding and saturation per result: the accumulator starts at half a unit, so
+the final shift rounds. Every gain alpha x 2**beta becomes the 17-bit constant alpha x
+2**(beta + S), with S the largest right shift among the gains, and every result the
+accumulator shifted right by S: the paper's "multipliers and shift operations", one of
+each.
 """
 
 from typing import NamedTuple, Optional
