@@ -56,6 +56,7 @@ what the engine's idle units do; the engine's ``aiding_latency`` gives the cycle
 """
 
 from fractions import Fraction
+from typing import NamedTuple
 
 from amaranth.hdl import Module, Signal, Const, Cat, Mux, Array, Value, signed
 from amaranth.lib import data, enum, stream, wiring
@@ -75,7 +76,7 @@ from .params import (ARCHITECTURES, AIDING, AidingGains, DEFAULT_AIDING_GAINS,
 
 
 __all__ = ["euler_layout", "Op", "CONSTANTS", "INSTRUCTION", "AIDED_INSTRUCTION",
-           "AIDED_REGISTERS", "minimal_program",
+           "AIDED_REGISTERS", "Ins", "minimal_program",
            "PAPER_RENORMALIZATION", "PAPER_AIDING", "aiding_words",
            "DCMEngineBase", "PaperDCMEngine", "MinimalDCMEngine",
            "ENGINES", "dcm_engine", "AttitudeCore", "check_formats"]
@@ -123,77 +124,90 @@ AIDED_REGISTERS = {"i": (19, 20, 21), "dts": 22, "f": (23, 24, 25), "scale": 26,
                    "kp": 28, "ki": 29, "one": 30, "t3": 31, "sixteen": 16}
 
 
+class Ins(NamedTuple):
+    """An instruction of the minimal architecture's program: the fields of
+    :data:`INSTRUCTION` (but ``last``, which the ROM adds), and with aiding those of
+    :data:`AIDED_INSTRUCTION`; a field left out is 0."""
+    op: Op
+    a: int = 0
+    b: int = 0
+    dst: int = 0
+    k: int = 0
+    neg: int = 0
+    skip: int = 0
+    acc: int = 0
+    fn: int = 0
+    out: int = 0
+
+
 def minimal_program(renormalize=False, aiding=False):
-    """The minimal architecture's program: ``(op, a, b, dst, k, neg, skip)`` per instruction.
-    With ``renormalize``, the renormalisation of :func:`sim.attitude.renormalize` follows the
-    update (run when due), in its order of operations. With ``aiding``, each instruction
-    also has ``(acc, fn, out)`` (:data:`AIDED_INSTRUCTION`): dt is kept, and after the
-    angles (shown on ``out``) :func:`sim.attitude.aiding_step` follows in its order of
-    operations, ending with the correction's conversions (ANGLE with ``acc``)."""
+    """The minimal architecture's program, a list of :class:`Ins`. With ``renormalize``, the
+    renormalisation of :func:`sim.attitude.renormalize` follows the update (run when due), in
+    its order of operations. With ``aiding``, dt is kept, and after the angles (shown on
+    ``out``) :func:`sim.attitude.aiding_step` follows in its order of operations, ending with
+    the correction's conversions (ANGLE with ``acc``)."""
     tx, ty, tz = _THETA
-    program = [(Op.CVT_DT, 0, 0, _DTF, 0, 0)]
+    program = [Ins(Op.CVT_DT, 0, 0, _DTF)]
     if aiding:
-        program += [(Op.MOV, _DTF, 0, AIDED_REGISTERS["dts"], 0, 0)]
+        program += [Ins(Op.MOV, _DTF, 0, AIDED_REGISTERS["dts"])]
     for k in range(3):
-        program += [(Op.CVT_RATE, 0, 0, _T2, k, 0), (Op.MUL, _T2, _DTF, _THETA[k], 0, 0)]
+        program += [Ins(Op.CVT_RATE, 0, 0, _T2, k=k), Ins(Op.MUL, _T2, _DTF, _THETA[k])]
     for r in range(3):
         c1, c2, c3 = 3 * r, 3 * r + 1, 3 * r + 2
         program += [
             # n1 = (c1 + c2 tz) - c3 ty
-            (Op.MUL, c2, tz, _T0, 0, 0), (Op.ADD, c1, _T0, _T0, 0, 0),
-            (Op.MUL, c3, ty, _T1, 0, 0), (Op.SUB, _T0, _T1, _T0, 0, 0),
+            Ins(Op.MUL, c2, tz, _T0), Ins(Op.ADD, c1, _T0, _T0),
+            Ins(Op.MUL, c3, ty, _T1), Ins(Op.SUB, _T0, _T1, _T0),
             # n2 = (c2 - c1 tz) + c3 tx
-            (Op.MUL, c1, tz, _T1, 0, 0), (Op.SUB, c2, _T1, _T1, 0, 0),
-            (Op.MUL, c3, tx, _T2, 0, 0), (Op.ADD, _T1, _T2, _T1, 0, 0),
+            Ins(Op.MUL, c1, tz, _T1), Ins(Op.SUB, c2, _T1, _T1),
+            Ins(Op.MUL, c3, tx, _T2), Ins(Op.ADD, _T1, _T2, _T1),
             # n3 = (c1 ty - c2 tx) + c3, in place (c1 is free once c1 ty is formed)
-            (Op.MUL, c1, ty, _T2, 0, 0), (Op.MUL, c2, tx, c1, 0, 0),
-            (Op.SUB, _T2, c1, _T2, 0, 0), (Op.ADD, _T2, c3, c3, 0, 0),
-            (Op.MOV, _T0, 0, c1, 0, 0), (Op.MOV, _T1, 0, c2, 0, 0),
+            Ins(Op.MUL, c1, ty, _T2), Ins(Op.MUL, c2, tx, c1),
+            Ins(Op.SUB, _T2, c1, _T2), Ins(Op.ADD, _T2, c3, c3),
+            Ins(Op.MOV, _T0, 0, c1), Ins(Op.MOV, _T1, 0, c2),
         ]
-    program = [(*ins, 0) for ins in program]
     if renormalize:
-        program[-1] = (*program[-1][:-1], 1)
-        program += [(*ins, 0) for ins in _renormalization()]
+        program[-1] = program[-1]._replace(skip=1)
+        program += _renormalization()
     # Roll C32, pitch -C31, yaw C21.
-    program += [(Op.ANGLE, 7, 0, 0, 0, 0, 0), (Op.ANGLE, 6, 0, 0, 1, 1, 0),
-                (Op.ANGLE, 3, 0, 0, 2, 0, 0)]
+    program += [Ins(Op.ANGLE, 7), Ins(Op.ANGLE, 6, k=1, neg=1),
+                Ins(Op.ANGLE, 3, k=2)]
     if aiding:
-        program = [(*ins, 0, 0, 0) for ins in program]
-        program[-1] = (*program[-1][:-1], 1)                 # show the angles
-        program += [(*ins[:6], 0, *ins[6:]) for ins in _aiding()]
+        program[-1] = program[-1]._replace(out=1)            # show the angles
+        program += _aiding()
     return program
 
 
 def _aiding():
-    """The aiding after an update: ``(op, a, b, dst, k, neg, acc, fn)`` per instruction."""
+    """The aiding after an update, a list of :class:`Ins`."""
     r = AIDED_REGISTERS
     (f0, f1, f2), one, t3 = r["f"], r["one"], r["t3"]
     e = _THETA                                          # free after the update
     program = []
     for k in range(3):
-        program += [(Op.CVT_RATE, 0, 0, r["f"][k], k, 0, 1, 0),
-                    (Op.MUL, r["f"][k], r["scale"], r["f"][k], 0, 0, 0, 0)]
+        program += [Ins(Op.CVT_RATE, 0, 0, r["f"][k], k=k, acc=1),
+                    Ins(Op.MUL, r["f"][k], r["scale"], r["f"][k])]
     program += [
-        (Op.MUL, f0, f0, _T0, 0, 0, 0, 0), (Op.MUL, f1, f1, _T1, 0, 0, 0, 0),
-        (Op.ADD, _T0, _T1, _T0, 0, 0, 0, 0), (Op.MUL, f2, f2, _T1, 0, 0, 0, 0),
-        (Op.ADD, _T0, _T1, _T0, 0, 0, 0, 0),                                    # n2
-        (Op.SUB, one, _T0, _T0, 0, 0, 0, 0), (Op.MOV, _T0, 0, _T0, 0, 0, 0, 1),  # |1 - n2|
-        (Op.MUL, _T0, r["gate"], _T0, 0, 0, 0, 0), (Op.SUB, one, _T0, _T0, 0, 0, 0, 0),
-        (Op.MOV, _T0, 0, _T0, 0, 0, 0, 2),                                      # w
-        (Op.MUL, r["dts"], r["ki"], _T1, 0, 0, 0, 0),                           # kidt
-        (Op.MUL, _T0, _T1, _T1, 0, 0, 0, 0), (Op.MUL, _T0, r["kp"], _T0, 0, 0, 0, 0),
+        Ins(Op.MUL, f0, f0, _T0), Ins(Op.MUL, f1, f1, _T1),
+        Ins(Op.ADD, _T0, _T1, _T0), Ins(Op.MUL, f2, f2, _T1),
+        Ins(Op.ADD, _T0, _T1, _T0),                                    # n2
+        Ins(Op.SUB, one, _T0, _T0), Ins(Op.MOV, _T0, 0, _T0, fn=1),  # |1 - n2|
+        Ins(Op.MUL, _T0, r["gate"], _T0), Ins(Op.SUB, one, _T0, _T0),
+        Ins(Op.MOV, _T0, 0, _T0, fn=2),                                      # w
+        Ins(Op.MUL, r["dts"], r["ki"], _T1),                           # kidt
+        Ins(Op.MUL, _T0, _T1, _T1), Ins(Op.MUL, _T0, r["kp"], _T0),
     ]
     # e = c3 x f: C32 f2 - C33 f1, C33 f0 - C31 f2, C31 f1 - C32 f0.
     for k, (p, fp, n, fn) in enumerate([(7, f2, 8, f1), (8, f0, 6, f2), (6, f1, 7, f0)]):
-        program += [(Op.MUL, p, fp, _T2, 0, 0, 0, 0), (Op.MUL, n, fn, t3, 0, 0, 0, 0),
-                    (Op.SUB, _T2, t3, e[k], 0, 0, 0, 0)]
+        program += [Ins(Op.MUL, p, fp, _T2), Ins(Op.MUL, n, fn, t3),
+                    Ins(Op.SUB, _T2, t3, e[k])]
     for k in range(3):
         i = r["i"][k]
-        program += [(Op.MUL, _T1, e[k], _T2, 0, 0, 0, 0), (Op.ADD, i, _T2, i, 0, 0, 0, 0),
-                    (Op.MOV, i, 0, i, 0, 0, 0, 3),                      # the integral's limit
-                    (Op.MUL, _T0, e[k], _T2, 0, 0, 0, 0), (Op.ADD, _T2, i, _T2, 0, 0, 0, 0),
-                    (Op.MUL, _T2, r["sixteen"], _T2, 0, 0, 0, 0),
-                    (Op.ANGLE, _T2, 0, 0, k, 0, 1, 0)]                  # the correction
+        program += [Ins(Op.MUL, _T1, e[k], _T2), Ins(Op.ADD, i, _T2, i),
+                    Ins(Op.MOV, i, 0, i, fn=3),                      # the integral's limit
+                    Ins(Op.MUL, _T0, e[k], _T2), Ins(Op.ADD, _T2, i, _T2),
+                    Ins(Op.MUL, _T2, r["sixteen"], _T2),
+                    Ins(Op.ANGLE, _T2, k=k, acc=1)]                  # the correction
     return program
 
 
@@ -201,24 +215,24 @@ def _renormalization():
     # Rows X = 0-2, Y = 3-5, Z = 6-8; the increments' and dt's registers are free by now.
     a, b, h = 9, 10, _DTF
     half, three = 0, 1                                  # CONSTANTS
-    program = [(Op.MUL, 0, 3, a, 0, 0), (Op.MUL, 1, 4, b, 0, 0), (Op.ADD, a, b, a, 0, 0),
-               (Op.MUL, 2, 5, b, 0, 0), (Op.ADD, a, b, a, 0, 0),           # e = X . Y
-               (Op.CONST, 0, 0, b, half, 0), (Op.MUL, a, b, h, 0, 0)]     # h = e / 2
+    program = [Ins(Op.MUL, 0, 3, a), Ins(Op.MUL, 1, 4, b), Ins(Op.ADD, a, b, a),
+               Ins(Op.MUL, 2, 5, b), Ins(Op.ADD, a, b, a),           # e = X . Y
+               Ins(Op.CONST, 0, 0, b, k=half), Ins(Op.MUL, a, b, h)]     # h = e / 2
     for i in range(3):                                  # X -= h Y, Y -= h X (old rows)
-        program += [(Op.MUL, h, 3 + i, _T1, 0, 0), (Op.SUB, i, _T1, _T2, 0, 0),
-                    (Op.MUL, h, i, _T1, 0, 0), (Op.SUB, 3 + i, _T1, 3 + i, 0, 0),
-                    (Op.MOV, _T2, 0, i, 0, 0)]
+        program += [Ins(Op.MUL, h, 3 + i, _T1), Ins(Op.SUB, i, _T1, _T2),
+                    Ins(Op.MUL, h, i, _T1), Ins(Op.SUB, 3 + i, _T1, 3 + i),
+                    Ins(Op.MOV, _T2, 0, i)]
     for z, (p, q) in enumerate([(1, 2), (2, 0), (0, 1)]):          # Z = X x Y
-        program += [(Op.MUL, p, 3 + q, _T1, 0, 0), (Op.MUL, q, 3 + p, _T2, 0, 0),
-                    (Op.SUB, _T1, _T2, 6 + z, 0, 0)]
+        program += [Ins(Op.MUL, p, 3 + q, _T1), Ins(Op.MUL, q, 3 + p, _T2),
+                    Ins(Op.SUB, _T1, _T2, 6 + z)]
     for base in (0, 3, 6):                              # R *= (3 - |R|^2) / 2
         r0, r1, r2 = base, base + 1, base + 2
-        program += [(Op.MUL, r0, r0, _T0, 0, 0), (Op.MUL, r1, r1, _T1, 0, 0),
-                    (Op.ADD, _T0, _T1, _T0, 0, 0), (Op.MUL, r2, r2, _T1, 0, 0),
-                    (Op.ADD, _T0, _T1, _T0, 0, 0), (Op.CONST, 0, 0, _T1, three, 0),
-                    (Op.SUB, _T1, _T0, _T1, 0, 0), (Op.CONST, 0, 0, _T0, half, 0),
-                    (Op.MUL, _T1, _T0, _T1, 0, 0), (Op.MUL, r0, _T1, r0, 0, 0),
-                    (Op.MUL, r1, _T1, r1, 0, 0), (Op.MUL, r2, _T1, r2, 0, 0)]
+        program += [Ins(Op.MUL, r0, r0, _T0), Ins(Op.MUL, r1, r1, _T1),
+                    Ins(Op.ADD, _T0, _T1, _T0), Ins(Op.MUL, r2, r2, _T1),
+                    Ins(Op.ADD, _T0, _T1, _T0), Ins(Op.CONST, 0, 0, _T1, k=three),
+                    Ins(Op.SUB, _T1, _T0, _T1), Ins(Op.CONST, 0, 0, _T0, k=half),
+                    Ins(Op.MUL, _T1, _T0, _T1), Ins(Op.MUL, r0, _T1, r0),
+                    Ins(Op.MUL, r1, _T1, r1), Ins(Op.MUL, r2, _T1, r2)]
     return program
 
 
@@ -1137,7 +1151,7 @@ class MinimalDCMEngine(DCMEngineBase):
         unit = {Op.MUL: self._mul_latency.cycles, Op.MOV: 0, Op.CONST: 0,
                 Op.ADD: add, Op.SUB: add, Op.CVT_DT: cvt, Op.CVT_RATE: cvt,
                 Op.ANGLE: self._to_fixed.latency.cycles}
-        return sum(self.FETCH_CYCLES + 1 + unit[op] for op, *_ in program)
+        return sum(self.FETCH_CYCLES + 1 + unit[ins.op] for ins in program)
 
     def elaborate(self, platform):
         m = Module()
@@ -1147,11 +1161,11 @@ class MinimalDCMEngine(DCMEngineBase):
         program = minimal_program(bool(self._renormalize), aiding)
         fields = ("op", "a", "b", "dst", "k", "neg", "skip") + (("acc", "fn", "out") if aiding
                                                                 else ())
-        words = [dict(zip(fields, ins), last=n == len(program) - 1)
+        words = [{field: getattr(ins, field) for field in fields} | {"last": n == len(program) - 1}
                  for n, ins in enumerate(program)]
         # Only a renormalising program loads constants.
-        has_const = any(ins[0] == Op.CONST for ins in program)
-        angles_start = next(n for n, ins in enumerate(program) if ins[0] == Op.ANGLE)
+        has_const = any(ins.op == Op.CONST for ins in program)
+        angles_start = next(n for n, ins in enumerate(program) if ins.op == Op.ANGLE)
         layout = AIDED_INSTRUCTION if aiding else INSTRUCTION
         # The program in a block RAM (as LUTs it took about 100, Yosys), read on the program
         # counter's next value: its output is the instruction at ``pc`` in every cycle, and
