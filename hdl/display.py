@@ -16,7 +16,7 @@ Anything beyond what four digits show (|value| > 99.9 degrees, a countdown over 
 counter over 9999) shows as ``----``: the display never shows a wrong number.
 """
 
-from amaranth.hdl import Module, Signal, Mux, Const, signed
+from amaranth.hdl import Module, Signal, Mux, Array, Const, signed
 from amaranth.lib import data, enum, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -148,7 +148,7 @@ class StatusDisplay(wiring.Component):
                         m.d.sync += rest.eq(magnitude)
                         m.next = "DIGITS"
             with m.State("DIGITS"):
-                power = Mux(place == 0, powers[0], Mux(place == 1, powers[1], powers[2]))
+                power = Array(powers)[place]         # place is 0-2 here
                 with m.If(rest >= power):
                     m.d.sync += [rest.eq(rest - power), count.eq(count + 1)]
                 with m.Else():

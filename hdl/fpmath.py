@@ -571,7 +571,23 @@ class FloatMul(FloatOperation):
 
 
 
-class FixedToFloatBase(wiring.Component):
+class _Conversion(wiring.Component):
+    """What both directions of conversion hold: the fixed-point and the float format."""
+    def __init__(self, fixed, fmt, members):
+        self._fixed = fixed
+        self._fmt = fmt
+        super().__init__(members)
+
+    @property
+    def fixed(self):
+        return self._fixed
+
+    @property
+    def fmt(self):
+        return self._fmt
+
+
+class FixedToFloatBase(_Conversion):
     """Converter from signed fixed point to float, rounding by ``fmt.rounding``: the signature
     and parameters of :class:`ParallelFixedToFloat` and :class:`IterativeFixedToFloat`, which
     round alike.
@@ -596,20 +612,10 @@ class FixedToFloatBase(wiring.Component):
     def __init__(self, fixed, fmt=FloatFormat()):
         check_fixed_format(fixed)
         check_float_format(fmt)
-        self._fixed = fixed
-        self._fmt = fmt
-        super().__init__({
+        super().__init__(fixed, fmt, {
             "i": In(stream.Signature(signed(fixed.width))),
             "o": Out(stream.Signature(result_layout(fmt))),
         })
-
-    @property
-    def fixed(self):
-        return self._fixed
-
-    @property
-    def fmt(self):
-        return self._fmt
 
     def _magnitude(self, m):
         """``(mag, norm)``: the input's magnitude, and a register for it normalised (its
@@ -713,7 +719,7 @@ class IterativeFixedToFloat(FixedToFloatBase):
         return m
 
 
-class FloatToFixedBase(wiring.Component):
+class FloatToFixedBase(_Conversion):
     """Converter from float to signed fixed point, rounding by ``fmt.rounding``, saturating:
     the signature and parameters of :class:`ParallelFloatToFixed` and
     :class:`IterativeFloatToFixed`, which round alike.
@@ -741,21 +747,11 @@ class FloatToFixedBase(wiring.Component):
     def __init__(self, fmt, fixed):
         check_float_format(fmt)
         check_fixed_format(fixed)
-        self._fmt = fmt
-        self._fixed = fixed
-        super().__init__({
+        super().__init__(fixed, fmt, {
             "i": In(stream.Signature(fmt.layout)),
             "o": Out(stream.Signature(data.StructLayout({
                 "value": signed(fixed.width), "saturated": 1}))),
         })
-
-    @property
-    def fixed(self):
-        return self._fixed
-
-    @property
-    def fmt(self):
-        return self._fmt
 
     def _alignment(self, m, word=None):
         """``(sign, mant, shift, too_big, wide)``: the sign and significand of the input (or
