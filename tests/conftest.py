@@ -30,7 +30,8 @@ def shared_directory(tmp_path_factory, name):
 def build_caches(tmp_path_factory):
     """Verilator builds and Verilog conversions are shared by the whole run: a design (the
     hash of its Verilog) is built once, whichever worker needs it first (gyrostab.verilated
-    locks the cache), and an RTLIL text is converted once."""
+    locks the cache), and an RTLIL text is converted once (by both workers if they meet it at
+    the same time: the conversion is not locked, its file is written whole)."""
     caches = {VERILATOR_CACHE: "verilator", VERILOG_CACHE: "verilog"}
     previous = {variable: os.environ.get(variable) for variable in caches}
     for variable, name in caches.items():
