@@ -190,11 +190,11 @@ def _aiding():
     program += [
         Ins(Op.MUL, f0, f0, _T0), Ins(Op.MUL, f1, f1, _T1),
         Ins(Op.ADD, _T0, _T1, _T0), Ins(Op.MUL, f2, f2, _T1),
-        Ins(Op.ADD, _T0, _T1, _T0),                                    # n2
-        Ins(Op.SUB, one, _T0, _T0), Ins(Op.MOV, _T0, 0, _T0, fn=1),  # |1 - n2|
+        Ins(Op.ADD, _T0, _T1, _T0),                                   # n2
+        Ins(Op.SUB, one, _T0, _T0), Ins(Op.MOV, _T0, 0, _T0, fn=1),   # |1 - n2|
         Ins(Op.MUL, _T0, r["gate"], _T0), Ins(Op.SUB, one, _T0, _T0),
-        Ins(Op.MOV, _T0, 0, _T0, fn=2),                                      # w
-        Ins(Op.MUL, r["dts"], r["ki"], _T1),                           # kidt
+        Ins(Op.MOV, _T0, 0, _T0, fn=2),                               # w
+        Ins(Op.MUL, r["dts"], r["ki"], _T1),                          # kidt
         Ins(Op.MUL, _T0, _T1, _T1), Ins(Op.MUL, _T0, r["kp"], _T0),
     ]
     # e = c3 x f: C32 f2 - C33 f1, C33 f0 - C31 f2, C31 f1 - C32 f0.
@@ -204,10 +204,10 @@ def _aiding():
     for k in range(3):
         i = r["i"][k]
         program += [Ins(Op.MUL, _T1, e[k], _T2), Ins(Op.ADD, i, _T2, i),
-                    Ins(Op.MOV, i, 0, i, fn=3),                      # the integral's limit
+                    Ins(Op.MOV, i, 0, i, fn=3),             # the integral's limit
                     Ins(Op.MUL, _T0, e[k], _T2), Ins(Op.ADD, _T2, i, _T2),
                     Ins(Op.MUL, _T2, r["sixteen"], _T2),
-                    Ins(Op.ANGLE, _T2, k=k, acc=1)]                  # the correction
+                    Ins(Op.ANGLE, _T2, k=k, acc=1)]         # the correction
     return program
 
 
@@ -216,8 +216,8 @@ def _renormalization():
     a, b, h = 9, 10, _DTF
     half, three = 0, 1                                  # CONSTANTS
     program = [Ins(Op.MUL, 0, 3, a), Ins(Op.MUL, 1, 4, b), Ins(Op.ADD, a, b, a),
-               Ins(Op.MUL, 2, 5, b), Ins(Op.ADD, a, b, a),           # e = X . Y
-               Ins(Op.CONST, 0, 0, b, k=half), Ins(Op.MUL, a, b, h)]     # h = e / 2
+               Ins(Op.MUL, 2, 5, b), Ins(Op.ADD, a, b, a),                 # e = X . Y
+               Ins(Op.CONST, 0, 0, b, k=half), Ins(Op.MUL, a, b, h)]       # h = e / 2
     for i in range(3):                                  # X -= h Y, Y -= h X (old rows)
         program += [Ins(Op.MUL, h, 3 + i, _T1), Ins(Op.SUB, i, _T1, _T2),
                     Ins(Op.MUL, h, i, _T1), Ins(Op.SUB, 3 + i, _T1, 3 + i),
@@ -1159,14 +1159,13 @@ class MinimalDCMEngine(DCMEngineBase):
         sign_bit = 1 << (fmt.width - 1)
         aiding = self._aiding
         program = minimal_program(bool(self._renormalize), aiding)
-        fields = ("op", "a", "b", "dst", "k", "neg", "skip") + (("acc", "fn", "out") if aiding
-                                                                else ())
-        words = [{field: getattr(ins, field) for field in fields} | {"last": n == len(program) - 1}
-                 for n, ins in enumerate(program)]
+        layout = AIDED_INSTRUCTION if aiding else INSTRUCTION
+        # Each instruction's fields of the layout, and ``last`` on the program's last one.
+        words = [{name: getattr(ins, name) for name, _ in layout if name != "last"}
+                 | {"last": n == len(program) - 1} for n, ins in enumerate(program)]
         # Only a renormalising program loads constants.
         has_const = any(ins.op == Op.CONST for ins in program)
         angles_start = next(n for n, ins in enumerate(program) if ins.op == Op.ANGLE)
-        layout = AIDED_INSTRUCTION if aiding else INSTRUCTION
         # The program in a block RAM (as LUTs it took about 100, Yosys), read on the program
         # counter's next value: its output is the instruction at ``pc`` in every cycle, and
         # FETCH loads it into a register, so that no path starts at the block RAM's slow
