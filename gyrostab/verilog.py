@@ -75,8 +75,13 @@ def rtlil_to_verilog(text, strip_internal_attrs=False):
     return _run_cached("\n".join(script))
 
 
+def _yosys():
+    # The Yosys every conversion runs (and whose version a kept one is keyed by).
+    return find_yosys(lambda version: version >= (0, 40))
+
+
 def _run_cached(script):
-    yosys = find_yosys(lambda version: version >= (0, 40))
+    yosys = _yosys()
     cache = os.environ.get(CACHE_VARIABLE)
     if not cache:
         return yosys.run(["-q", "-"], script)

@@ -72,7 +72,7 @@ def test_a_kept_conversion_is_yosys_own(tmp_path, monkeypatch):
     monkeypatch.setenv(verilog.CACHE_VARIABLE, str(tmp_path / "kept"))
     assert convert(UARTTransmitter(5)) == fresh
     assert len(list((tmp_path / "kept").iterdir())) == 1
-    yosys = verilog.find_yosys(lambda version: version >= (0, 40))
+    yosys = verilog._yosys()
 
     def no_yosys(*args, **kwargs):
         raise AssertionError("Yosys ran for a kept conversion")
