@@ -355,15 +355,16 @@ def _montecarlo(args):
 
 
 def _aiding(args):
-    from sim.studies import (aiding_montecarlo, aiding_flights, write_aiding_study,
-                             AIDED_SCENARIOS, GATE_SLOPES, KP_FACTORS)
-    flights = 2 * (len(AIDED_SCENARIOS) + len(KP_FACTORS) + len(GATE_SLOPES))
+    from sim.studies import (aiding_montecarlo, aiding_flights, aiding_slope_starts,
+                             write_aiding_study, AIDED_SCENARIOS, GATE_SLOPES, INNOVATION_SLOPES, KP_FACTORS)
+    flights = 2 * (len(AIDED_SCENARIOS) + len(KP_FACTORS) + len(GATE_SLOPES)
+                   + len(INNOVATION_SLOPES))
     total = args.runs + (0 if args.no_flights else flights)
     with _bar(args, total, "aiding study", unit="run") as progress:
         mc = aiding_montecarlo(args.runs, args.duration, seed=args.seed)
         progress.update(args.runs)
         flights = None if args.no_flights else aiding_flights(progress=progress.update)
-    paths, lines = write_aiding_study(mc, flights, args.out)
+    paths, lines = write_aiding_study(mc, flights, args.out, starts=aiding_slope_starts())
     print("\n".join(lines))
     _written(*paths)
 

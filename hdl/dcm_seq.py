@@ -47,8 +47,8 @@ are shown (so the angles' latency is unchanged and the correction takes cycles t
 would idle in: 175, or about 1200, of a 3 ms frame's 150 000 at 50 MHz): the accelerometer
 words are low-passed as the data set is taken, the correction comes out of the angles'
 converter in fixed point and is added to the next data set's rates as it is taken. On the
-paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 237
-cycles (both from one microcode ROM, :class:`_StepSequencer`); on the minimal one 49 more
+paper architecture it is :data:`PAPER_AIDING`, in the renormalisation's step language, 290
+cycles (both from one microcode ROM, :class:`_StepSequencer`); on the minimal one 59 more
 instructions (:func:`minimal_program`) over a 32-word register file. The integral is held
 within :data:`hdl.params.INTEGRAL_LIMIT_EXP`, and ``limited`` shows that it reached the
 limit. A unit of its own beside the engine would need a multiplier and an adder more for
@@ -71,7 +71,7 @@ from .fpmath import (Latency, FloatMul, ParallelFloatAdd, IterativeFloatAdd,
                      IterativeFloatToFixed)
 from .params import (ARCHITECTURES, AIDING, AidingGains, DEFAULT_AIDING_GAINS,
                      DEFAULT_ACCEL_GAIN_SCALE, CORRECTION_SHIFT, INTEGRAL_LIMIT_EXP,
-                     ACCEL_FILTER_SHIFT, Gain,
+                     ACCEL_FILTER_SHIFT, INNOVATION_FLOOR, Gain,
                      accel_scale, correction_shift, corrected_format, dt_format)
 
 
@@ -118,10 +118,12 @@ AIDED_INSTRUCTION = data.StructLayout({"op": Op, "a": 5, "b": 5, "dst": 5, "k": 
 # a float, and temporaries (T2 first holds each rate as a float).
 _THETA = (9, 10, 11)
 _DTF, _T0, _T1, _T2 = 12, 13, 14, 15
-#: With aiding, the register file's words 16-31: the integral ``i``, the update's dt, the
-#: specific force ``f``, the constants (initial contents) and temporaries.
-AIDED_REGISTERS = {"i": (19, 20, 21), "dts": 22, "f": (23, 24, 25), "scale": 26, "gate": 27,
-                   "kp": 28, "ki": 29, "one": 30, "t3": 31, "sixteen": 16}
+#: With aiding, the register file's words 16-31: the integral ``i``, the specific force
+#: ``f``, the constants (initial contents) and a temporary (the renormalisation's ``h``,
+#: so that dt stays in its register for the aiding).
+AIDED_REGISTERS = {"i": (19, 20, 21), "f": (23, 24, 25), "scale": 26, "gate": 27,
+                   "kp": 28, "ki": 29, "one": 30, "t3": 31, "sixteen": 16, "innovation": 17,
+                   "floor": 18, "span": 22}
 
 
 class Ins(NamedTuple):
@@ -148,8 +150,6 @@ def minimal_program(renormalize=False, aiding=False):
     the correction's conversions (ANGLE with ``acc``)."""
     tx, ty, tz = _THETA
     program = [Ins(Op.CVT_DT, 0, 0, _DTF)]
-    if aiding:
-        program += [Ins(Op.MOV, _DTF, 0, AIDED_REGISTERS["dts"])]
     for k in range(3):
         program += [Ins(Op.CVT_RATE, 0, 0, _T2, k=k), Ins(Op.MUL, _T2, _DTF, _THETA[k])]
     for r in range(3):
@@ -168,7 +168,7 @@ def minimal_program(renormalize=False, aiding=False):
         ]
     if renormalize:
         program[-1] = program[-1]._replace(skip=1)
-        program += _renormalization()
+        program += _renormalization(AIDED_REGISTERS["t3"] if aiding else _DTF)
     # Roll C32, pitch -C31, yaw C21.
     program += [Ins(Op.ANGLE, 7), Ins(Op.ANGLE, 6, k=1, neg=1),
                 Ins(Op.ANGLE, 3, k=2)]
@@ -187,20 +187,26 @@ def _aiding():
     for k in range(3):
         program += [Ins(Op.CVT_RATE, 0, 0, r["f"][k], k=k, acc=1),
                     Ins(Op.MUL, r["f"][k], r["scale"], r["f"][k])]
+    # e = c3 x f: C32 f2 - C33 f1, C33 f0 - C31 f2, C31 f1 - C32 f0.
+    for k, (p, fp, n, fn) in enumerate([(7, f2, 8, f1), (8, f0, 6, f2), (6, f1, 7, f0)]):
+        program += [Ins(Op.MUL, p, fp, _T2), Ins(Op.MUL, n, fn, t3),
+                    Ins(Op.SUB, _T2, t3, e[k])]
     program += [
         Ins(Op.MUL, f0, f0, _T0), Ins(Op.MUL, f1, f1, _T1),
         Ins(Op.ADD, _T0, _T1, _T0), Ins(Op.MUL, f2, f2, _T1),
         Ins(Op.ADD, _T0, _T1, _T0),                                   # n2
         Ins(Op.SUB, one, _T0, _T0), Ins(Op.MOV, _T0, 0, _T0, fn=1),   # |1 - n2|
         Ins(Op.MUL, _T0, r["gate"], _T0), Ins(Op.SUB, one, _T0, _T0),
-        Ins(Op.MOV, _T0, 0, _T0, fn=2),                               # w
-        Ins(Op.MUL, r["dts"], r["ki"], _T1),                          # kidt
+        Ins(Op.MOV, _T0, 0, _T0, fn=2),                               # wa
+        Ins(Op.MUL, e[0], e[0], _T1), Ins(Op.MUL, e[1], e[1], _T2),
+        Ins(Op.ADD, _T1, _T2, _T1), Ins(Op.MUL, e[2], e[2], _T2),
+        Ins(Op.ADD, _T1, _T2, _T1),                                   # |e|**2
+        Ins(Op.MUL, _T1, r["innovation"], _T1), Ins(Op.SUB, r["span"], _T1, _T1),
+        Ins(Op.MOV, _T1, 0, _T1, fn=2), Ins(Op.ADD, _T1, r["floor"], _T1),   # we
+        Ins(Op.MUL, _T0, _T1, _T0),                                   # w
+        Ins(Op.MUL, _DTF, r["ki"], _T1),                              # kidt
         Ins(Op.MUL, _T0, _T1, _T1), Ins(Op.MUL, _T0, r["kp"], _T0),
     ]
-    # e = c3 x f: C32 f2 - C33 f1, C33 f0 - C31 f2, C31 f1 - C32 f0.
-    for k, (p, fp, n, fn) in enumerate([(7, f2, 8, f1), (8, f0, 6, f2), (6, f1, 7, f0)]):
-        program += [Ins(Op.MUL, p, fp, _T2), Ins(Op.MUL, n, fn, t3),
-                    Ins(Op.SUB, _T2, t3, e[k])]
     for k in range(3):
         i = r["i"][k]
         program += [Ins(Op.MUL, _T1, e[k], _T2), Ins(Op.ADD, i, _T2, i),
@@ -211,9 +217,9 @@ def _aiding():
     return program
 
 
-def _renormalization():
-    # Rows X = 0-2, Y = 3-5, Z = 6-8; the increments' and dt's registers are free by now.
-    a, b, h = 9, 10, _DTF
+def _renormalization(h):
+    # Rows X = 0-2, Y = 3-5, Z = 6-8; the increments' registers are free by now, and ``h``.
+    a, b = 9, 10
     half, three = 0, 1                                  # CONSTANTS
     program = [Ins(Op.MUL, 0, 3, a), Ins(Op.MUL, 1, 4, b), Ins(Op.ADD, a, b, a),
                Ins(Op.MUL, 2, 5, b), Ins(Op.ADD, a, b, a),                 # e = X . Y
@@ -283,20 +289,27 @@ PAPER_RENORMALIZATION = _paper_steps()
 #: converter. Registers: the matrix, the increments' and the new row's (temporaries by then),
 #: the accelerometer ``a0``-``a2``, the error ``e0``-``e2``, the integral ``i0``-``i2`` and
 #: the update's dt ``dts``; constants ``scale`` (g per placed count), ``gate`` (k / 2),
-#: ``kp``, ``ki``, ``one`` and ``sixteen`` (2**CORRECTION_SHIFT).
+#: ``kp``, ``ki``, ``innovation`` (K), ``floor`` and ``span`` (the innovation gate's f and
+#: 1 - f), ``one`` and ``sixteen`` (2**CORRECTION_SHIFT).
 PAPER_AIDING = [
     ("cvt", "a0", 0), ("cvt", "a1", 1), ("cvt", "a2", 2),
     ("mul", [("a0", "a0", "scale"), ("a1", "a1", "scale"), ("a2", "a2", "scale")]),  # f, g
-    ("mul", [("theta0", "a0", "a0"), ("theta1", "a1", "a1"), ("theta2", "a2", "a2")]),
-    ("add", "theta0", "theta0", "theta1"), ("add", "theta0", "theta0", "theta2"),   # n2
-    ("sub", "theta0", "one", "theta0"), ("abs", "theta0", "theta0"),
-    ("mul", [("theta0", "theta0", "gate"), ("theta1", "dts", "ki")]),               # kidt
-    ("sub", "theta0", "one", "theta0"), ("clamp", "theta0", "theta0"),              # w
-    ("mul", [("theta2", "theta0", "kp"), ("theta1", "theta0", "theta1")]),          # wp, widt
     ("mul", [("new0", "c7", "a2"), ("new1", "c8", "a1"), ("dtf", "c8", "a0")]),
     ("sub", "e0", "new0", "new1"),                                # C32 f2 - C33 f1
     ("mul", [("new0", "c6", "a2"), ("new1", "c6", "a1"), ("theta0", "c7", "a0")]),
     ("sub", "e1", "dtf", "new0"), ("sub", "e2", "new1", "theta0"),
+    ("mul", [("theta0", "a0", "a0"), ("theta1", "a1", "a1"), ("theta2", "a2", "a2")]),
+    ("add", "theta0", "theta0", "theta1"), ("add", "theta0", "theta0", "theta2"),   # n2
+    ("sub", "theta0", "one", "theta0"), ("abs", "theta0", "theta0"),               # |1 - n2|
+    ("mul", [("new0", "e0", "e0"), ("theta1", "e1", "e1"), ("theta2", "e2", "e2")]),
+    ("add", "new0", "new0", "theta1"), ("add", "theta2", "new0", "theta2"),         # |e|**2
+    ("mul", [("theta0", "theta0", "gate"), ("theta1", "dts", "ki"),                 # kidt
+             ("theta2", "theta2", "innovation")]),
+    ("sub", "theta0", "one", "theta0"), ("clamp", "theta0", "theta0"),              # wa
+    ("sub", "theta2", "span", "theta2"), ("clamp", "theta2", "theta2"),
+    ("add", "theta2", "theta2", "floor"),                                           # we
+    ("mul", [("theta0", "theta0", "theta2")]),                                      # w
+    ("mul", [("theta2", "theta0", "kp"), ("theta1", "theta0", "theta1")]),          # wp, widt
     ("mul", [("a0", "theta1", "e0"), ("a1", "theta1", "e1"), ("a2", "theta1", "e2")]),
     ("add", "i0", "i0", "a0"), ("add", "i1", "i1", "a1"), ("add", "i2", "i2", "a2"),
     ("limit", "i0", "i0"), ("limit", "i1", "i1"), ("limit", "i2", "i2"),
@@ -342,14 +355,15 @@ def _float_round(fmt, value, name):
 
 def aiding_words(fmt, gains=DEFAULT_AIDING_GAINS, accel_gain_scale=DEFAULT_ACCEL_GAIN_SCALE):
     """The aiding's constant words: ``scale`` (g per accelerometer count, rounded), ``gate``
-    (k / 2), ``kp`` and ``ki`` (each exactly, else ValueError), ``one`` and ``sixteen``
+    (k / 2), ``kp``, ``ki`` and ``innovation`` (each exactly, else ValueError), ``floor`` and
+    ``span`` (the innovation gate's least weight f and 1 - f), ``one`` and ``sixteen``
     (``2**CORRECTION_SHIFT``)."""
     if not isinstance(gains, AidingGains):
         raise TypeError(f"aiding_gains must be AidingGains, not {gains!r}")
     words = {"scale": _float_round(fmt, accel_scale(accel_gain_scale), "accel scale")}
     gate = gains.gate
     for name, gain in (("gate", Gain(gate.alpha, gate.beta - 1) if gate.alpha else gate),
-                       ("kp", gains.kp), ("ki", gains.ki)):
+                       ("kp", gains.kp), ("ki", gains.ki), ("innovation", gains.innovation)):
         if gain.alpha == 0:
             words[name] = 0
             continue
@@ -357,6 +371,8 @@ def aiding_words(fmt, gains=DEFAULT_AIDING_GAINS, accel_gain_scale=DEFAULT_ACCEL
             raise ValueError(f"aiding gain {name} {float(gain.value):g} is not exactly a "
                              f"number of {fmt.describe()}")
         words[name] = _float_round(fmt, gain.value, f"aiding gain {name}")
+    words["floor"] = _float_const(fmt, INNOVATION_FLOOR)
+    words["span"] = _float_const(fmt, 1 - INNOVATION_FLOOR)
     words["one"] = _float_const(fmt, 1)
     words["sixteen"] = _float_const(fmt, 1 << CORRECTION_SHIFT)
     return words
@@ -1130,7 +1146,7 @@ class MinimalDCMEngine(DCMEngineBase):
         exactly, without ``renormalize``)."""
         if not self._renormalize:
             return Latency(0)
-        return Latency(self._program_cycles(_renormalization()), exact=False)
+        return Latency(self._program_cycles(_renormalization(_DTF)), exact=False)
 
     @staticmethod
     def _angle_result(m, to_fixed, ins, angles, saturated):

@@ -39,7 +39,7 @@ __all__ = [
     "TELEMETRY_MESSAGES", "TELEMETRY_LOAD", "DROP_RATE_WINDOW", "telemetry_budget",
     # accelerometer aiding
     "AIDING", "AIDED_RENORMALIZE", "AidingGains", "DEFAULT_AIDING_GAINS", "CORRECTION_SHIFT",
-    "INTEGRAL_LIMIT_EXP", "correction_shift",
+    "INTEGRAL_LIMIT_EXP", "INNOVATION_FLOOR", "correction_shift",
     "ACCEL_FILTER_SHIFT", "accel_filter",
     # the system
     "ARCHITECTURES", "RECEIVER_CHANNELS", "Config",
@@ -472,12 +472,12 @@ CORRECTION_SHIFT = 4
 INTEGRAL_LIMIT_EXP = -4
 
 
-#: The accelerometer words are low-passed before the aiding, ``s += ((raw << 3) - s) >> 3``
-#: in fixed point (3 fraction bits kept): a first-order filter of time constant 8 samples (24
-#: ms, a 6.6 Hz corner at 333 Hz) that takes the rotors' vibration (near 90 Hz in the hover)
-#: down about 14 times before the acceleration gate, whose |a| would otherwise rectify it
-#: into a tilt.
-ACCEL_FILTER_SHIFT = 3
+#: The accelerometer words are low-passed before the aiding, ``s += ((raw << 4) - s) >> 4``
+#: in fixed point (4 fraction bits kept): a first-order filter of time constant 16 samples
+#: (48 ms, a 3.3 Hz corner at 333 Hz) that takes the rotors' vibration (near 90 Hz in the
+#: hover) down about 28 times before the gates, whose |a| and |e| would otherwise rectify it
+#: (into a tilt, and into a closed innovation gate).
+ACCEL_FILTER_SHIFT = 4
 
 
 def accel_filter(state, raw):
@@ -501,12 +501,22 @@ def correction_shift(rate_fixed, angle):
 @dataclass(frozen=True)
 class AidingGains(_GainSet):
     """The accelerometer aiding's gains, each a :class:`Gain`: ``kp`` (rad/s per unit of the
-    gravity error, the cross product of two vectors of about 1 g), ``ki`` (rad/s**2 per unit)
-    and ``gate`` k, the acceleration gate's slope (the weight falls by k per unit of
-    ``| |a|/g - 1 |``; Premerlani and Bizard's DCM and the ArduIMU take 2)."""
+    gravity error, the cross product of two vectors of about 1 g), ``ki`` (rad/s**2 per unit),
+    ``gate`` k, the acceleration gate's slope (the weight falls by k per unit of
+    ``| |a|/g - 1 |``; Premerlani and Bizard's DCM and the ArduIMU take 2) and ``innovation``
+    K, the innovation gate's slope (its weight falls by K per unit of ``|e|**2``, the gravity
+    error's square, to :data:`INNOVATION_FLOOR`; 0: no innovation gate)."""
     kp: Gain
     ki: Gain
     gate: Gain
+    innovation: Gain = Gain(0, 0)
+
+
+#: The innovation gate's least weight, 2**-4: a gravity error the gate takes for an
+#: acceleration (a sustained one, which |a| cannot show at a multirotor's fixed thrust) is
+#: still corrected at 1/16 of the rate, so that a true error that large (a start on a slope)
+#: cannot lock the correction out.
+INNOVATION_FLOOR = Fraction(1, 16)
 
 
 #: The aiding's gains: a second-order complementary filter of roll and pitch with natural
@@ -514,7 +524,11 @@ class AidingGains(_GainSet):
 #: and ``ki = wn**2``, wn = 1 / 13.5 s where Table 1's drift and the accelerometer's noise
 #: and vibration meet, as :func:`sim.gains.aiding_design` gives them (kp 0.104 1/s, ki
 #: 0.0055 1/s**2); tests/test_gains.py re-runs the design and checks them.
-DEFAULT_AIDING_GAINS = AidingGains(kp=Gain(53, -9), ki=Gain(45, -13), gate=Gain(1, 1))
+#: The innovation gate closes (to its floor) at |e| = 1/8, 7.2 degrees between the measured
+#: and the estimated gravity: nine times the aided hover's largest (0.8 degrees), below the 11 degrees
+#: that a 2 m/s**2 acceleration shows as tilt.
+DEFAULT_AIDING_GAINS = AidingGains(kp=Gain(53, -9), ki=Gain(45, -13), gate=Gain(1, 1),
+                                   innovation=Gain(1, 6))
 
 
 # --- Telemetry (MAVLink v2; message_definitions/v1.0/common.xml of mavlink/mavlink) ------------

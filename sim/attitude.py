@@ -25,17 +25,22 @@ steps of ``2**-(angle.frac_bits + 4)`` rad/s and saturating at 1/8 rad/s with Q2
 (:func:`aiding_step`), a PI controller on the gravity error of Premerlani and Bizard's DCM,
 Mahony's filter and ArduPilot's ``AP_AHRS_DCM::drift_correction``:
 
-* the accelerometer words low-passed in fixed point, ``a_i += ((raw_i << 3) - a_i) >> 3``
-  (:func:`hdl.params.accel_filter`: 3 fraction bits, from zero), then
+* the accelerometer words low-passed in fixed point, ``a_i += ((raw_i << 4) - a_i) >> 4``
+  (:func:`hdl.params.accel_filter`: 4 fraction bits, from zero), then
   ``f_i = float(a_i) * s``: specific force in g, ``s`` = AccelGainScale / 32 768 000 rounded
   to the format (GX1 protocol); body axes x forward, y right, z down, so a level sensor at
   rest reads ``(0, 0, -1)`` g;
 * the error between measured gravity ``-f`` and the matrix's, its bottom row
   ``c3 = (C31, C32, C33)``: ``e = -f x c3 = c3 x f``, i.e. ``e0 = C32 f2 - C33 f1``,
   ``e1 = C33 f0 - C31 f2``, ``e2 = C31 f1 - C32 f0`` (normalised by g: ``f`` is in g);
-* the acceleration gate ``w = clamp(1 - (k/2) |1 - n2|, 0, 1)``, ``n2 = (f0 f0 + f1 f1) +
+* the acceleration gate ``wa = clamp(1 - (k/2) |1 - n2|, 0, 1)``, ``n2 = (f0 f0 + f1 f1) +
   f2 f2``: the ArduIMU's ``clamp(1 - k | 1 - |a|/g |, 0, 1)`` with ``|1 - |a|/g|`` taken as
   ``|1 - |a|**2/g**2| / 2`` (equal to first order, no square root; 0.22 for 0.2 at 1.2 g);
+* the innovation gate ``we = clamp((1 - f) - K m, 0, 1) + f``, ``m = (e0 e0 + e1 e1) +
+  e2 e2``, from 1 at no error down to its floor ``f`` (:data:`hdl.params.INNOVATION_FLOOR`)
+  from ``|e| = 1 / sqrt(K)`` on: a multirotor's accelerometer reads its thrust, so a
+  sustained horizontal acceleration shows as a tilt at nearly 1 g, which only the size of
+  the disagreement gives away; ``w = wa * we``;
 * ``kidt = ki * dt``; ``wp = w * kp``; ``widt = w * kidt``;
 * ``I_i = limit(I_i + widt * e_i)``, held within +-2**INTEGRAL_LIMIT_EXP rad/s (its sign
   kept; :data:`hdl.params.INTEGRAL_LIMIT_EXP`), and ``q_i = wp * e_i + I_i``.
@@ -57,6 +62,7 @@ from hdl.formats import FixedFormat
 from hdl.params import (DEFAULT_SAMPLE_RATE, DEFAULT_INIT_PERIOD, bias_bits, modified_init_period,
                         corrected_format, dt_format, accel_scale, DEFAULT_ACCEL_GAIN_SCALE,
                         DEFAULT_AIDING_GAINS, Gain, CORRECTION_SHIFT, INTEGRAL_LIMIT_EXP,
+                        INNOVATION_FLOOR,
                         correction_shift,
                         ACCEL_FILTER_SHIFT, accel_filter)
 from sim import fpmodel
@@ -172,12 +178,15 @@ ACCEL_RAW = FixedFormat(16, ACCEL_FILTER_SHIFT)
 
 def aiding_constants(fmt, gains=DEFAULT_AIDING_GAINS, accel_gain_scale=DEFAULT_ACCEL_GAIN_SCALE):
     """The aiding's constant words: ``scale`` (g per count, rounded), ``gate`` (k / 2),
-    ``kp``, ``ki`` (exact), ``one`` and ``sixteen`` (``2**CORRECTION_SHIFT``). Raises ValueError if a gain is not exactly a word of
-    ``fmt``."""
+    ``kp``, ``ki``, ``innovation`` (K), ``floor`` and ``span`` (the innovation gate's least
+    weight f and 1 - f), ``one`` and ``sixteen`` (``2**CORRECTION_SHIFT``). Raises
+    ValueError if a gain or f is not exactly a word of ``fmt``."""
     words = {"scale": int(fpmodel.encode(fmt, float(accel_scale(accel_gain_scale))))}
     gate = Gain(gains.gate.alpha, gains.gate.beta - 1) if gains.gate.alpha else gains.gate
-    for name, gain in (("gate", gate), ("kp", gains.kp), ("ki", gains.ki)):
-        value = float(gain.value)
+    for name, value in (("gate", gate.value), ("kp", gains.kp.value), ("ki", gains.ki.value),
+                        ("innovation", gains.innovation.value), ("floor", INNOVATION_FLOOR),
+                        ("span", 1 - INNOVATION_FLOOR)):
+        value = float(value)
         word = int(fpmodel.encode(fmt, value))
         if float(fpmodel.decode(fmt, word)) != value:
             raise ValueError(f"aiding gain {name} {value:g} is not exactly a number of "
@@ -223,16 +232,20 @@ def aiding_step(fmt, constants, c, f, dtf, integral):
                                                              fpmodel.sub))
     k = {name: np.uint64(w) for name, w in constants.items()}
     c, f = np.asarray(c, np.uint64), np.asarray(f, np.uint64)
-    sq = mul(f, f)
-    n2 = add(add(sq[..., 0], sq[..., 1]), sq[..., 2])
-    d = sub(k["one"], n2) & np.uint64((1 << (fmt.width - 1)) - 1)         # |1 - n2|
-    w = _clamp01(fmt, sub(k["one"], mul(d, k["gate"])))
-    kidt = mul(np.asarray(dtf, np.uint64), k["ki"])
-    wp, widt = mul(w, k["kp"]), mul(w, kidt)
     c31, c32, c33 = c[..., 6], c[..., 7], c[..., 8]
     e = np.stack([sub(mul(c32, f[..., 2]), mul(c33, f[..., 1])),
                   sub(mul(c33, f[..., 0]), mul(c31, f[..., 2])),
                   sub(mul(c31, f[..., 1]), mul(c32, f[..., 0]))], -1)
+    sq = mul(f, f)
+    n2 = add(add(sq[..., 0], sq[..., 1]), sq[..., 2])
+    d = sub(k["one"], n2) & np.uint64((1 << (fmt.width - 1)) - 1)         # |1 - n2|
+    wa = _clamp01(fmt, sub(k["one"], mul(d, k["gate"])))
+    se = mul(e, e)
+    m = add(add(se[..., 0], se[..., 1]), se[..., 2])                      # |e|**2
+    we = add(_clamp01(fmt, sub(k["span"], mul(m, k["innovation"]))), k["floor"])
+    w = mul(wa, we)
+    kidt = mul(np.asarray(dtf, np.uint64), k["ki"])
+    wp, widt = mul(w, k["kp"]), mul(w, kidt)
     integral = _limit(fmt, add(np.asarray(integral, np.uint64), mul(widt[..., None], e)))
     q = add(mul(wp[..., None], e), integral)
     return q, integral, w

@@ -401,8 +401,19 @@ class CoreStepper:
 
 
 @njit(cache=True)
-def _aid(e, p, rne, a_width, a_frac, c, raw, dtf, integral, scale, gate, kp, ki, one, sixteen,
-         qfix):
+def _clamp01(e, p, w, one):
+    """The word ``w`` clamped to [0, 1]: zero or negative gives +0, above one gives one."""
+    exp = (w >> (p - 1)) & ((1 << e) - 1)
+    if (w >> (e + p - 1)) & 1 or exp == 0:
+        return np.int64(0)
+    if exp >= (1 << (e - 1)) - 1 and w != one:
+        return one
+    return w
+
+
+@njit(cache=True)
+def _aid(e, p, rne, a_width, a_frac, c, raw, dtf, integral, scale, gate, kp, ki, innovation,
+         floor, span, one, sixteen, qfix):
     """:func:`sim.attitude.aiding_step` on the filtered accelerometer words ``raw`` and the
     correction's conversion, in their order of operations: ``integral`` and ``qfix`` in
     place; returns the weight's word."""
@@ -411,6 +422,11 @@ def _aid(e, p, rne, a_width, a_frac, c, raw, dtf, integral, scale, gate, kp, ki,
     for i in range(3):
         x, _, _ = _from_fixed(e, p, rne, ACCEL_FILTER_SHIFT, raw[i])
         f[i], _, _ = _mul(e, p, rne, x, scale)
+    err = np.empty(3, np.int64)
+    for i, (a, fa, b, fb) in enumerate(((7, 2, 8, 1), (8, 0, 6, 2), (6, 1, 7, 0))):
+        u, _, _ = _mul(e, p, rne, c[a], f[fa])
+        v, _, _ = _mul(e, p, rne, c[b], f[fb])
+        err[i], _, _ = _add(e, p, rne, u, v ^ neg)
     s0, _, _ = _mul(e, p, rne, f[0], f[0])
     s1, _, _ = _mul(e, p, rne, f[1], f[1])
     n2, _, _ = _add(e, p, rne, s0, s1)
@@ -419,22 +435,21 @@ def _aid(e, p, rne, a_width, a_frac, c, raw, dtf, integral, scale, gate, kp, ki,
     d, _, _ = _add(e, p, rne, one, n2 ^ neg)
     d &= neg - 1
     t, _, _ = _mul(e, p, rne, d, gate)
-    w, _, _ = _add(e, p, rne, one, t ^ neg)
-    bias = (1 << (e - 1)) - 1
-    exp = (w >> (p - 1)) & ((1 << e) - 1)
-    if (w & neg) != 0 or exp == 0:
-        w = np.int64(0)
-    elif exp >= bias and w != one:
-        w = one
+    wa, _, _ = _add(e, p, rne, one, t ^ neg)
+    wa = _clamp01(e, p, wa, one)
+    s0, _, _ = _mul(e, p, rne, err[0], err[0])
+    s1, _, _ = _mul(e, p, rne, err[1], err[1])
+    m, _, _ = _add(e, p, rne, s0, s1)
+    s2, _, _ = _mul(e, p, rne, err[2], err[2])
+    m, _, _ = _add(e, p, rne, m, s2)
+    t, _, _ = _mul(e, p, rne, m, innovation)
+    we, _, _ = _add(e, p, rne, span, t ^ neg)
+    we, _, _ = _add(e, p, rne, _clamp01(e, p, we, one), floor)
+    w, _, _ = _mul(e, p, rne, wa, we)
     kidt, _, _ = _mul(e, p, rne, dtf, ki)
     wp, _, _ = _mul(e, p, rne, w, kp)
     widt, _, _ = _mul(e, p, rne, w, kidt)
-    err = np.empty(3, np.int64)
-    for i, (a, fa, b, fb) in enumerate(((7, 2, 8, 1), (8, 0, 6, 2), (6, 1, 7, 0))):
-        u, _, _ = _mul(e, p, rne, c[a], f[fa])
-        v, _, _ = _mul(e, p, rne, c[b], f[fb])
-        err[i], _, _ = _add(e, p, rne, u, v ^ neg)
-    limit = bias + INTEGRAL_LIMIT_EXP           # the limit's exponent field
+    limit = (1 << (e - 1)) - 1 + INTEGRAL_LIMIT_EXP           # the limit's exponent field
     for i in range(3):
         u, _, _ = _mul(e, p, rne, widt, err[i])
         integral[i], _, _ = _add(e, p, rne, integral[i], u)
@@ -445,6 +460,10 @@ def _aid(e, p, rne, a_width, a_frac, c, raw, dtf, integral, scale, gate, kp, ki,
         q, _, _ = _mul(e, p, rne, q, sixteen)
         qfix[i], _ = _to_fixed(e, p, rne, a_width, a_frac, q)
     return w
+
+
+#: The constant words of :func:`sim.attitude.aiding_constants` in :func:`_aid`'s order.
+_AID_CONSTANTS = ("scale", "gate", "kp", "ki", "innovation", "floor", "span", "one", "sixteen")
 
 
 @njit(cache=True)
@@ -472,7 +491,8 @@ def _run_aided(e, p, rne, rate_frac, dt_frac, a_width, a_frac, shift, corrected,
         angles[k] = ang[0]
         dtf, _, _ = _from_fixed(e, p, rne, dt_frac, dt[k])
         weights[k] = _aid(e, p, rne, a_width, a_frac, c, filtered, dtf, integral, consts[0],
-                          consts[1], consts[2], consts[3], consts[4], consts[5], qfix)
+                          consts[1], consts[2], consts[3], consts[4], consts[5], consts[6],
+                          consts[7], consts[8], qfix)
 
 
 def run_aided(fmt, rate_fixed, dt_fixed, angle, corrected, dt, accel, *,
@@ -489,8 +509,7 @@ def run_aided(fmt, rate_fixed, dt_fixed, angle, corrected, dt, accel, *,
         raise ValueError(f"corrected and accel must have shape (n, 3) and dt (n,), not "
                          f"{corrected.shape}, {accel.shape} and {dt.shape}")
     k = attitude.aiding_constants(fmt, gains, accel_gain_scale)
-    consts = np.array([k[n] for n in ("scale", "gate", "kp", "ki", "one", "sixteen")],
-                      np.int64)
+    consts = np.array([k[n] for n in _AID_CONSTANTS], np.int64)
     n = len(dt)
     angles, weights = np.empty((n, 3), np.int64), np.empty(n, np.int64)
     one, half, three = (int(fpmodel.encode(fmt, v)) for v in (1.0, 0.5, 3.0))
@@ -513,7 +532,7 @@ class AidedCoreStepper(CoreStepper):
         super().__init__(fmt, rate_fixed, dt_fixed, angle, renormalize_every=renormalize_every)
         k = attitude.aiding_constants(fmt, gains, accel_gain_scale)
         self._fmt = fmt
-        self._aid_consts = tuple(k[n] for n in ("scale", "gate", "kp", "ki", "one", "sixteen"))
+        self._aid_consts = tuple(k[n] for n in _AID_CONSTANTS)
         self._shift = correction_shift(rate_fixed, angle)
         self._angle_fmt = (angle.width, angle.frac_bits)
         self._qfix = np.zeros(3, np.int64)

@@ -201,7 +201,7 @@ class AidingDesign:
 
 
 def aiding_design(noise_density, vibration_rms, zeta=0.7, gate=Gain(1, 1),
-                  sample_rate=SAMPLE_RATE):
+                  innovation=Gain(1, 6), sample_rate=SAMPLE_RATE):
     """The aiding's gains from Table 1 and the accelerometer: over a time constant ``tau`` the
     gyro-only attitude drifts by eq. 13's sigma(tau) (the worse of the x and y axes, which
     the aiding corrects), while the tilt the accelerometer gives, with white noise of
@@ -210,7 +210,9 @@ def aiding_design(noise_density, vibration_rms, zeta=0.7, gate=Gain(1, 1),
     filter's noise bandwidth ``1 / (4 tau)`` Hz; a g of error is a radian of tilt. ``tau``
     is where the two are equal; the second-order filter (error dynamics ``s**2 + kp s + ki``)
     has ``wn = 1 / tau``, ``kp = 2 zeta wn``, ``ki = wn**2``, rounded to alpha x 2**beta;
-    ``gate`` is the acceleration gate's slope (2, the ArduIMU's)."""
+    ``gate`` is the acceleration gate's slope (2, the ArduIMU's), ``innovation`` the
+    innovation gate's (64: at its floor from 7.2 degrees of disagreement, some 17 times
+    ``sigma_deg``, and costing 3 % of the weight at three times it)."""
     density = math.hypot(noise_density, vibration_rms / math.sqrt(sample_rate / 2))
 
     def gap(tau):
@@ -227,4 +229,5 @@ def aiding_design(noise_density, vibration_rms, zeta=0.7, gate=Gain(1, 1),
     kp, ki = 2 * zeta * wn, wn * wn
     return AidingDesign(tau=tau, sigma_deg=max(sigma(tau, TABLE1[a]) for a in "xy"), kp=kp,
                         ki=ki, gains=AidingGains(kp=to_gain(Fraction(kp)),
-                                                 ki=to_gain(Fraction(ki)), gate=gate))
+                                                 ki=to_gain(Fraction(ki)), gate=gate,
+                                                 innovation=innovation))

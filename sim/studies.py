@@ -21,7 +21,8 @@ from sim import attitude, fpmodel
 
 __all__ = ["MANTISSA_ERRORS", "mantissa_study", "write_mantissa_study", "ensemble_errors",
            "drift_study", "write_drift_study", "montecarlo_study", "write_montecarlo_study",
-           "write_allan", "AIDED_SCENARIOS", "KP_FACTORS", "GATE_SLOPES", "aiding_montecarlo",
+           "write_allan", "AIDED_SCENARIOS", "KP_FACTORS", "GATE_SLOPES", "INNOVATION_SLOPES",
+           "SLOPE_TILTS", "aiding_slope_starts", "aiding_montecarlo",
            "aiding_flights", "write_aiding_study"]
 
 _RATE_FRAC = 16                     # the sensor interface: counts x 17 x 2**-16 rad/s
@@ -497,6 +498,48 @@ AIDED_SCENARIOS = ("aided-hover", "aided-init", "aided-doublets", "aided-vibrati
 KP_FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
 #: The study's acceleration-gate slopes k (the design's: 2).
 GATE_SLOPES = (2, 8, 16, 32)
+#: The study's innovation-gate slopes K (the design's: 64; 0, none).
+INNOVATION_SLOPES = (0, 16, 64, 256)
+
+
+#: The study's starts on a slope: the vehicle at rest rolled by these (degrees), the matrix
+#: level, as the core starts.
+SLOPE_TILTS = (5, 10, 20)
+
+
+def aiding_slope_starts(tilts=SLOPE_TILTS, duration=300.0, within=1.0):
+    """A start at rest on a slope, through the compiled aided core (no gyro bias or noise,
+    the accelerometer exact but for its counts): per tilt in ``tilts``, the seconds until
+    roll (eq. 9's C32) stays within ``within`` degrees of the tilt's, with the design's
+    gains and without the innovation gate (``duration`` if never): ``[(tilt, gated,
+    ungated)]``."""
+    from dataclasses import replace
+    from hdl.formats import FixedFormat
+    from hdl.params import AIDED_RENORMALIZE, DEFAULT_AIDING_GAINS, Gain, accel_scale
+    from sim import fastcore
+    angle = FixedFormat(2, 14)
+    f = float(attitude.DEFAULT_SAMPLE_RATE)
+    n = int(round(duration * f))
+    rate_fixed, dt_fixed = _interface_formats(_TIME_SCALE, attitude.bias_bits(
+        1.0, attitude.DEFAULT_SAMPLE_RATE))
+    dt = np.full(n, tick_scale(_TIME_SCALE)[0], np.int64)
+    corrected = np.zeros((n, 3), np.int64)
+    ungated = replace(DEFAULT_AIDING_GAINS, innovation=Gain(0, 0))
+    rows = []
+    for tilt in tilts:
+        phi = np.radians(tilt)
+        g = np.array([0.0, -np.sin(phi), -np.cos(phi)])      # body axes, rolled right
+        accel = np.tile(np.round(g / float(accel_scale())).astype(np.int64), (n, 1))
+        times = []
+        for gains in (DEFAULT_AIDING_GAINS, ungated):
+            angles, _ = fastcore.run_aided(FloatFormat(), rate_fixed, dt_fixed, angle,
+                                           corrected, dt, accel, gains=gains,
+                                           renormalize_every=AIDED_RENORMALIZE)
+            error = np.abs(np.degrees(angles[:, 0] / 2**angle.frac_bits - np.sin(phi)))
+            out = np.nonzero(error > within)[0]
+            times.append(float((out[-1] + 1) / f) if len(out) else 0.0)
+        rows.append((tilt, *times))
+    return rows
 
 
 def aiding_montecarlo(runs=16, duration=300.0, *, init_period=1.0, seed=0, gains=None,
@@ -554,16 +597,18 @@ def _errors(log, after):
 
 
 def aiding_flights(names=AIDED_SCENARIOS, kp_factors=KP_FACTORS, kp_duration=60.0,
-                   gate_slopes=GATE_SLOPES, progress=None, acceleration_duration=None):
+                   gate_slopes=GATE_SLOPES, innovation_slopes=INNOVATION_SLOPES, progress=None,
+                   acceleration_duration=None):
     """The aided scenarios, each flown aided and gyro-only (``rows``: name, aiding, RMS and
     max roll and pitch errors after the bound's start, the bound and whether it holds), and
     the error against kp (``sweep``: the factor, and per case "vibration" and
     "acceleration" the largest roll or pitch RMS and max error) on ``aided-vibration``
     (its first ``kp_duration`` s) and ``aided-doublets`` (its first
-    ``acceleration_duration`` s, all of it by default); ``gate``, the same against the
-    acceleration gate's slope k (``slope`` in place of ``factor``)."""
+    ``acceleration_duration`` s, all of it by default); ``gate`` and ``innovation``, the same
+    against the acceleration gate's slope k and the innovation gate's K (``slope`` in place
+    of ``factor``)."""
     from dataclasses import replace
-    from hdl.params import AidingGains, to_gain
+    from hdl.params import to_gain
     from sim.flight import fly
     from sim.scenario import load
     rows = []
@@ -592,18 +637,21 @@ def aiding_flights(names=AIDED_SCENARIOS, kp_factors=KP_FACTORS, kp_duration=60.
                 progress()
         return entry
 
-    sweep = [cases({"factor": factor}, lambda g, f=Fraction(factor): AidingGains(
-        kp=to_gain(g.kp.value * f), ki=to_gain(g.ki.value * f ** 2), gate=g.gate))
+    sweep = [cases({"factor": factor}, lambda g, f=Fraction(factor): replace(
+        g, kp=to_gain(g.kp.value * f), ki=to_gain(g.ki.value * f ** 2)))
         for factor in kp_factors]
-    gate = [cases({"slope": slope}, lambda g, k=slope: AidingGains(
-        kp=g.kp, ki=g.ki, gate=to_gain(Fraction(k)))) for slope in gate_slopes]
-    return {"rows": rows, "sweep": sweep, "gate": gate}
+    gate = [cases({"slope": slope}, lambda g, k=slope: replace(g, gate=to_gain(Fraction(k))))
+            for slope in gate_slopes]
+    innovation = [cases({"slope": slope}, lambda g, k=slope: replace(
+        g, innovation=to_gain(Fraction(k)))) for slope in innovation_slopes]
+    return {"rows": rows, "sweep": sweep, "gate": gate, "innovation": innovation}
 
 
-def write_aiding_study(mc, flights, out_dir, at=(60, 120, 300)):
+def write_aiding_study(mc, flights, out_dir, at=(60, 120, 300), starts=None):
     """``aiding.md`` (the one-sigma of both at the times ``at``, the scenarios against their
-    bounds, the kp and gate sweeps), ``aiding.csv`` (the one-sigma curves) and ``aiding.png`` in
-    ``out_dir``; returns the paths and the markdown's lines."""
+    bounds, the kp and gate sweeps, the starts on a slope of :func:`aiding_slope_starts`),
+    ``aiding.csv`` (the one-sigma curves) and ``aiding.png`` in ``out_dir``; returns the
+    paths and the markdown's lines."""
     plt = _pyplot()
     os.makedirs(out_dir, exist_ok=True)
     t, sg, sa = mc["t"], mc["sigma_gyro"], mc["sigma_aided"]
@@ -622,13 +670,18 @@ def write_aiding_study(mc, flights, out_dir, at=(60, 120, 300)):
             lines.append(f"| {name} | {aiding} | {r0:.2f} | {r1:.2f} | {m0:.2f} | {m1:.2f} | "
                          f"{bound} | {'yes' if ok else '**no**'} |")
         for title, key, entries in (("kp factor", "factor", flights["sweep"]),
-                                    ("gate slope k", "slope", flights["gate"])):
+                                    ("gate slope k", "slope", flights["gate"]),
+                                    ("innovation slope K", "slope", flights["innovation"])):
             lines += ["", f"| {title} | vibration RMS | vibration max | acceleration RMS | "
                       "acceleration max |", "|---:|---:|---:|---:|---:|"]
             for e in entries:
                 lines.append(f"| {e[key]:g} | {e['vibration'][0]:.2f} | "
                              f"{e['vibration'][1]:.2f} | {e['acceleration'][0]:.2f} | "
                              f"{e['acceleration'][1]:.2f} |")
+    if starts is not None:
+        lines += ["", "| start rolled (deg) | within 1 deg after (s) | without the innovation "
+                  "gate (s) |", "|---:|---:|---:|"]
+        lines += [f"| {tilt:g} | {gated:.1f} | {ungated:.1f} |" for tilt, gated, ungated in starts]
     md_path = os.path.join(out_dir, "aiding.md")
     with open(md_path, "w") as f:
         f.write("\n".join(lines) + "\n")

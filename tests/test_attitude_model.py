@@ -223,19 +223,21 @@ def test_renormalization_keeps_the_matrix_orthogonal():
     assert renormalised < plain / 10 and renormalised < 20 * 2 ** -12
 
 
-def reference_aided(rates, dt, accel_g, kp, ki, k):
+def reference_aided(rates, dt, accel_g, kp, ki, k, innovation=0.0):
     """The aided DCM of :mod:`sim.attitude`'s docstring in float64, written from Mahony's PI
     correction (its output held in fixed point, its integral within its limit) on the
-    accelerometer through a first-order
-    low-pass of 8 samples: matrices ``(n, 3, 3)`` and the weights."""
+    accelerometer through a first-order low-pass of 16 samples, weighted by the acceleration
+    gate and the innovation gate (down to 1/16 from |e| = 1/sqrt(innovation) on): matrices
+    ``(n, 3, 3)`` and the weights."""
     c, q, integral, f = np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3)
     cs, ws = [], []
     for omega, h, a in zip(rates, dt, accel_g):
-        f = f + (a - f) / 8
+        f = f + (a - f) / 16
         x, y, z = (omega + q) * h
         c = c @ np.array([[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]])
-        w = np.clip(1 - k / 2 * abs(1 - f @ f), 0, 1)
         e = np.cross(c[2], f)                   # measured gravity -f against the bottom row
+        w = (np.clip(1 - k / 2 * abs(1 - f @ f), 0, 1)
+             * (np.clip(15 / 16 - innovation * (e @ e), 0, 1) + 1 / 16))
         # The integral held within +-2**INTEGRAL_LIMIT_EXP rad/s.
         limit = 2.0 ** INTEGRAL_LIMIT_EXP
         integral = np.clip(integral + ki * w * h * e, -limit, limit)
@@ -245,14 +247,15 @@ def reference_aided(rates, dt, accel_g, kp, ki, k):
     return np.array(cs), np.array(ws)
 
 
-@pytest.mark.parametrize("jolt", [0.0, 1.0])
-def test_aided_model_is_the_pi_correction(jolt):
+@pytest.mark.parametrize("jolt, innovation", [(0.0, 0), (1.0, 0), (0.0, 16)])
+def test_aided_model_is_the_pi_correction(jolt, innovation):
     """Aided, from a level start, a sensor at rest tilted 6 degrees in roll and -4 in pitch,
     with a gyro bias left over and linear accelerations of ``jolt`` g: the bit-accurate model
     follows float64 within its rounding (the diagonal, where the first-order update's growth
     of the norm is lost below the ones' unit in the last place, more loosely), the weights
-    are float64's (near 1 at rest, reduced by the accelerations) and, at rest, roll and pitch come
-    to the tilt (from 6 and 4 degrees off to a tenth of that, in 3.3 s)."""
+    are float64's (near 1 at rest, reduced by the accelerations, and with an innovation gate
+    by the start's 7 degrees of error) and, at rest, roll and pitch come to the tilt (from 6
+    and 4 degrees off to a tenth of that, in 3.3 s)."""
     from hdl.params import AidingGains, Gain
     fmt = FloatFormat(6, 18)
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
@@ -264,17 +267,22 @@ def test_aided_model_is_the_pi_correction(jolt):
     bias = np.array([0.004, -0.003, 0.0])              # rad/s left after the bias summer
     corrected = np.tile(np.round(bias * 2 ** rf.frac_bits).astype(np.int64), (n, 1))
     dt = np.full(n, TICK)
-    gains = AidingGains(kp=Gain(1, 2), ki=Gain(1, 2), gate=Gain(1, 1))
+    gains = AidingGains(kp=Gain(1, 2), ki=Gain(1, 2), gate=Gain(1, 1),
+                        innovation=Gain(innovation, 0))
     c, _, _, w = attitude.propagate_aided(fmt, rf, df, corrected, dt, accel, gains=gains)
     ref_c, ref_w = reference_aided(corrected / 2 ** rf.frac_bits, dt / 2 ** df.frac_bits,
-                                   accel / g_counts, 4.0, 4.0, 2.0)
+                                   accel / g_counts, 4.0, 4.0, 2.0, innovation)
     got, w = fpmodel.decode(fmt, c).reshape(n, 3, 3), fpmodel.decode(fmt, w)
     off = ~np.eye(3, dtype=bool)
     assert np.abs(got - ref_c)[:, off].max() < 3e-4
     assert np.abs(got - ref_c).max() < 1e-3
-    assert np.abs(w - ref_w).max() < 1e-3     # the filter's floor, 1/8 count, aside
+    assert np.abs(w - ref_w).max() < 1e-3     # the filter's floor, 1/16 count, aside
+    if innovation:                              # the start's error gated
+        _, ungated = reference_aided(corrected / 2 ** rf.frac_bits, dt / 2 ** df.frac_bits,
+                                     accel / g_counts, 4.0, 4.0, 2.0)
+        assert (ungated - w).max() > 0.1
     if jolt == 0:
-        assert (w[100:] > 0.999).all()          # once the filter has risen from zero
+        assert (w[-300:] > 0.998).all()
         assert abs(got[-1, 2, 1] - np.sin(phi) * np.cos(theta)) < 1e-2       # roll C32
         assert abs(-got[-1, 2, 0] - np.sin(theta)) < 1e-2                    # pitch -C31
     else:

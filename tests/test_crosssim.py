@@ -56,13 +56,14 @@ def test_the_stimulus_exercises_the_system(architecture):
 @pytest.mark.xdist_group("crosssim-paper")
 def test_the_aided_stimulus_exercises_the_aiding():
     """The same flight on the aided system, its accelerometer level: it ends nearer level
-    than the gyro-only run, in failsafe as that one does, without overflow or the integral
-    at its limit."""
+    in roll than the gyro-only run and no further in pitch (the accelerometer filter, rising
+    from zero over 16 data sets, has had about ten of the run's), in failsafe as that one
+    does, without overflow or the integral at its limit."""
     stimulus, trace = recorded("paper", AIDED)
     _, plain = recorded("paper")
     aided_end, plain_end = trace.status(), plain.status()
     assert 0 < aided_end["roll"] < plain_end["roll"]
-    assert plain_end["pitch"] < aided_end["pitch"] < 0
+    assert plain_end["pitch"] <= aided_end["pitch"] < 0
     assert aided_end["state"] == plain_end["state"] == ArmState.FAILSAFE.value
     # The aided status's one field more: the integral never reached its limit here.
     assert aided_end["limited"] == 0 and "limited" not in plain_end

@@ -208,11 +208,13 @@ def test_core_from_the_sensor_interface(architecture, n, spacing):
     assert status[(1 << b) + 1:] == [(1, 0)] * (n - 1)
 
 
-# Accelerometer aiding: the gate active (white linear accelerations of 1 g, about 0.26 g
+# Accelerometer aiding: the gates active (white linear accelerations of 1 g, about 0.18 g
 # through the accelerometer filter, so that the weight takes 0 and values between 0 and 1)
-# and inactive (no gate: the weight is always 1), and with a renormalisation every 7 updates; the gains raised (kp 0.5/s, ki 0.25/s**2) so that a
-# thousand updates move the matrix well away from the gyro-only one.
-LOUD = AidingGains(kp=Gain(1, -1), ki=Gain(1, -2), gate=DEFAULT_AIDING_GAINS.gate)
+# and inactive (no gates: the weight is always 1), and with a renormalisation every 7
+# updates; the gains raised (kp 0.5/s, ki 0.25/s**2) so that a thousand updates move the
+# matrix well away from the gyro-only one.
+LOUD = AidingGains(kp=Gain(1, -1), ki=Gain(1, -2), gate=DEFAULT_AIDING_GAINS.gate,
+                   innovation=DEFAULT_AIDING_GAINS.innovation)
 NO_GATE = AidingGains(kp=LOUD.kp, ki=LOUD.ki, gate=Gain(0, 0))
 # Each case's model run (some 4 s for 1000 aided updates) is made once: the tests that read
 # it share a pytest-xdist worker (their group), and aided_case's cache.
@@ -277,6 +279,12 @@ def test_aided_engine_matches_the_model(architecture, gate, n, renormalize, veri
     # limit (for a while) or never; and an aided run apart from the gyro-only one.
     if gate == "gated":
         assert (w == 0).any() and ((w > 0) & (w < 1)).any()
+        # The innovation gate acts: without it, the first updates already differ.
+        fmt, (rf, df) = FloatFormat(6, 18), ENGINE_FORMATS
+        acceleration_gate_only = attitude.propagate_aided(
+            fmt, rf, df, corrected[:100], dt[:100], accel[:100],
+            gains=AidingGains(kp=LOUD.kp, ki=LOUD.ki, gate=LOUD.gate))[0]
+        assert (acceleration_gate_only != c[:100]).any()
     else:
         assert (w == 1).all()
     assert (at_limit.any() and not at_limit.all()) if gate == "windup" else not at_limit.any()

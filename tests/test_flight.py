@@ -12,7 +12,7 @@ import pytest
 
 from components import rejection
 from gyrostab.cosim import VerilatedController
-from hdl.params import AIDED_RENORMALIZE, Config
+from hdl.params import AIDED_RENORMALIZE, Config, Gain
 from kit import GX1_COUNT, RATE_GAIN
 from sim.flight import (Flight, GX1Sensor, ModelController, Pilot, PysimController, fly,
                         DEFAULT_VIBRATION)
@@ -289,6 +289,45 @@ def test_the_aided_core_corrects_the_poor_bias_the_gyro_only_core_drifts_on():
         err = np.degrees(log["estimated"][:, :2] - log["true"][:, :2])
         rows[aiding] = np.abs(err[log["t"] >= s["bounds"]["after"]]).max()
     assert rows["accel"] <= 1.0 < 3.0 < rows["none"]
+
+
+def held_tilt(innovation):
+    """aided-doublets to the end of its held 12 degree pitch (60-64 s), with the design's
+    innovation gate or without: the log, the gate's weight after each update, the bound."""
+    flight, s = load("aided-doublets", duration=66.0)
+    if not innovation:
+        gains = replace(flight.config.aiding_gains, innovation=Gain(0, 0))
+        flight.config = replace(flight.config, aiding_gains=gains)
+    controller, weights = ModelController(flight.config), []
+    steps, reply = flight.steps(), None
+    try:
+        while True:
+            reply = controller.update(*steps.send(reply))
+            weights.append(controller.core.weight if reply else np.nan)
+    except StopIteration as stop:
+        log = stop.value
+    return log, np.array(weights), s["bounds"]
+
+
+def test_the_innovation_gate_holds_the_estimate_through_a_sustained_acceleration():
+    """While the vehicle accelerates at 2 m/s**2 the accelerometer reads 11 degrees of tilt
+    at nearly 1 g: with the innovation gate the weight falls to its floor there (and rises
+    as the drag builds and the acceleration fades) and the estimate stays within the
+    scenario's 2 degrees; without it, the weight stays near 1 and the estimate follows the
+    accelerometer past them."""
+    errors = {}
+    for innovation in (True, False):
+        log, w, bounds = held_tilt(innovation)
+        err = np.degrees(log["estimated"][:, :2] - log["true"][:, :2])
+        errors[innovation] = np.abs(err[log["t"] >= bounds["after"]]).max()
+        t = log["t"]
+        hover, hold, onset = (w[(t > a) & (t < b)] for a, b in ((10, 30), (60.5, 64),
+                                                               (60.5, 62)))
+        if innovation:      # at its floor, then opening as the drag takes up the thrust
+            assert hover.min() > 0.9 and np.median(onset) < 0.1 and hold.mean() < 0.6
+        else:
+            assert hold.min() > 0.9
+    assert errors[True] <= bounds["max_deg"] < 3.0 < errors[False]
 
 
 def aided_top_level_flight(duration):

@@ -148,19 +148,35 @@ def test_aiding_monte_carlo_bounds_the_drift():
 
 
 def test_the_aiding_studys_gain_and_gate_sweeps(tmp_path):
-    """The design's gains reached from either sweep fly the same flights; another slope
-    flies other ones; the tables are written."""
+    """The design's gains reached from any sweep fly the same flights; another slope flies
+    other ones; the tables are written."""
     from sim.studies import aiding_montecarlo, aiding_flights, write_aiding_study
     flights = aiding_flights(names=(), kp_factors=(1.0,), kp_duration=10.0,
-                             gate_slopes=(2, 32), acceleration_duration=45.0)
+                             gate_slopes=(2, 32), innovation_slopes=(64, 0),
+                             acceleration_duration=45.0)
     assert flights["rows"] == []
     design, = flights["sweep"]
     same, steep = flights["gate"]
-    assert (design["vibration"], design["acceleration"]) == (same["vibration"],
-                                                             same["acceleration"])
+    same_innovation, none = flights["innovation"]
+    for entry in (same, same_innovation):
+        assert (design["vibration"], design["acceleration"]) == (entry["vibration"],
+                                                                 entry["acceleration"])
     assert steep["vibration"] != same["vibration"]
+    assert none["acceleration"] != same["acceleration"]
     _, lines = write_aiding_study(aiding_montecarlo(runs=2, duration=2.0), flights,
-                                  str(tmp_path))
+                                  str(tmp_path), starts=[(10, 83.0, 50.3)])
     assert "| gate slope k | vibration RMS | vibration max | acceleration RMS | " \
            "acceleration max |" in lines
+    assert "| innovation slope K | vibration RMS | vibration max | acceleration RMS | " \
+           "acceleration max |" in lines
     assert sum(line.startswith("| 32 |") for line in lines) == 1
+    assert "| 10 | 83.0 | 50.3 |" in lines
+
+
+def test_a_start_on_a_slope_converges_slower_through_the_innovation_gate():
+    """At rest rolled 10 degrees, the matrix level: within 1 degree in the end either way,
+    later with the innovation gate (its floor corrects the start's error at 1/16 of the
+    rate until it falls below 7 degrees), and not at once."""
+    from sim.studies import aiding_slope_starts
+    (tilt, gated, ungated), = aiding_slope_starts(tilts=(10,), duration=150.0)
+    assert tilt == 10 and 10.0 < ungated < gated < 150.0

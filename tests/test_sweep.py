@@ -216,7 +216,7 @@ def test_a_worker_killed_mid_sweep_loses_no_result(swept, tmp_path):
 
 def test_an_aided_point(tmp_path):
     """``aiding`` in a spec: the aided point's name, the renormalisation it needs, its
-    correction's cycles (hdl/dcm_seq.py: the paper engine's 168), its drift from the aided
+    correction's cycles (hdl/dcm_seq.py: the paper engine's 290), its drift from the aided
     static runs, and no accuracy (the Fig. 7 ensemble has no accelerometer)."""
     from sim.studies import aiding_montecarlo
     spec_path = tmp_path / "aided.toml"
@@ -229,7 +229,7 @@ def test_an_aided_point(tmp_path):
     with pytest.raises(ValueError, match="renormalize must be at least 1 with aiding 'accel'"):
         sweep.point_config(unrenormalised)
     cycles = METRICS["cycles"].compute(aided, {})
-    assert (cycles["cycles_per_update"], cycles["aiding_cycles"]) == (175, 237)
+    assert (cycles["cycles_per_update"], cycles["aiding_cycles"]) == (175, 290)
     assert METRICS["cycles"].compute({**aided, "aiding": "none"}, {})["aiding_cycles"] == 0
     drift = METRICS["drift"].compute(aided, spec.metrics["drift"])
     mc = aiding_montecarlo(3, 20.0, seed=0, init_period=50, renormalize_every=16)
