@@ -475,7 +475,7 @@ INTEGRAL_LIMIT_EXP = -4
 #: The accelerometer words are low-passed before the aiding, ``s += ((raw << 4) - s) >> 4``
 #: in fixed point (4 fraction bits kept): a first-order filter of time constant 16 samples
 #: (48 ms, a 3.3 Hz corner at 333 Hz) that takes the rotors' vibration (near 90 Hz in the
-#: hover) down about 27 times before the gates, whose |a| and |e| would otherwise rectify it
+#: hover) down about 23 times before the gates, whose |a| and |e| would otherwise rectify it
 #: (into a tilt, and into a closed innovation gate).
 ACCEL_FILTER_SHIFT = 4
 

@@ -1,7 +1,8 @@
 """The attitude model of :mod:`sim.attitude` against exact and float64 references: eq. 10's
 bias bits, the bias summer against exact rational means, the DCM update against float64, the
-accuracy bound of the 6/18 format over several motions of the Fig. 7-like family, and the
-analytic motions' consistency and ranges."""
+accuracy bound of the 6/18 format over several motions of the Fig. 7-like family, the
+analytic motions' consistency and ranges, the aided model against float64 and the
+accelerometer filter against its transfer function."""
 
 from fractions import Fraction
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from hdl.formats import FloatFormat, FixedFormat
-from hdl.params import INTEGRAL_LIMIT_EXP
+from hdl.params import INTEGRAL_LIMIT_EXP, ACCEL_FILTER_SHIFT, accel_filter
 from kit import TICK, sensor_rates
 from sim import attitude, fastcore, fpmodel
 
@@ -287,3 +288,24 @@ def test_aided_model_is_the_pi_correction(jolt, innovation):
         assert abs(-got[-1, 2, 0] - np.sin(theta)) < 1e-2                    # pitch -C31
     else:
         assert w[100:].mean() < 0.8 and (w == 0).any()
+
+
+def test_accel_filter_cuts_the_hover_vibration_as_its_transfer_function():
+    """The accelerometer filter on a 90 Hz vibration (the rotors' in the hover, sampled at the
+    GX1's 333 Hz) of 0.5 g: after it settles, the output's amplitude is the first-order
+    filter's ``|H| = 2**-s / |1 - (1 - 2**-s) e**-jw|`` of the input's, about 1/23, within its
+    floor's rounding."""
+    s = ACCEL_FILTER_SHIFT
+    fs, f0, amplitude = float(attitude.DEFAULT_SAMPLE_RATE), 90.0, 0.5 * 32_768_000 / 7000
+    k = np.arange(4000)
+    raw = np.round(amplitude * np.sin(2 * np.pi * f0 / fs * k)).astype(int)
+    state, out = 0, []
+    for r in raw:
+        state = accel_filter(state, int(r))
+        out.append(state / 2 ** s)
+    settled = np.array(out[1000:])
+    gain = (settled.max() - settled.min()) / (2 * amplitude)
+    alpha = 2.0 ** -s
+    expected = alpha / abs(1 - (1 - alpha) * np.exp(-2j * np.pi * f0 / fs))
+    assert 22 < 1 / expected < 24
+    assert abs(gain - expected) < 2e-3
