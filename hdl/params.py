@@ -524,9 +524,9 @@ INNOVATION_FLOOR = Fraction(1, 16)
 #: and ``ki = wn**2``, wn = 1 / 13.5 s where Table 1's drift and the accelerometer's noise
 #: and vibration meet, as :func:`sim.gains.aiding_design` gives them (kp 0.104 1/s, ki
 #: 0.0055 1/s**2); tests/test_gains.py re-runs the design and checks them.
-#: The innovation gate closes (to its floor) at |e| = 1/8, 7.2 degrees between the measured
-#: and the estimated gravity: nine times the aided hover's largest (0.8 degrees), below the 11 degrees
-#: that a 2 m/s**2 acceleration shows as tilt.
+#: The innovation gate closes (to its floor) at |e| = sqrt(15/16 / 64) = 0.121, 7.0 degrees
+#: between the measured and the estimated gravity: nine times the aided hover's largest (0.8
+#: degrees), below the 11 degrees that a 2 m/s**2 acceleration shows as tilt.
 DEFAULT_AIDING_GAINS = AidingGains(kp=Gain(53, -9), ki=Gain(45, -13), gate=Gain(1, 1),
                                    innovation=Gain(1, 6))
 

@@ -38,7 +38,7 @@ Mahony's filter and ArduPilot's ``AP_AHRS_DCM::drift_correction``:
   ``|1 - |a|**2/g**2| / 2`` (equal to first order, no square root; 0.22 for 0.2 at 1.2 g);
 * the innovation gate ``we = clamp((1 - f) - K m, 0, 1) + f``, ``m = (e0 e0 + e1 e1) +
   e2 e2``, from 1 at no error down to its floor ``f`` (:data:`hdl.params.INNOVATION_FLOOR`)
-  from ``|e| = 1 / sqrt(K)`` on: a multirotor's accelerometer reads its thrust, so a
+  from ``|e| = sqrt((1 - f) / K)`` on: a multirotor's accelerometer reads its thrust, so a
   sustained horizontal acceleration shows as a tilt at nearly 1 g, which only the size of
   the disagreement gives away; ``w = wa * we``;
 * ``kidt = ki * dt``; ``wp = w * kp``; ``widt = w * kidt``;

@@ -211,7 +211,7 @@ def aiding_design(noise_density, vibration_rms, zeta=0.7, gate=Gain(1, 1),
     is where the two are equal; the second-order filter (error dynamics ``s**2 + kp s + ki``)
     has ``wn = 1 / tau``, ``kp = 2 zeta wn``, ``ki = wn**2``, rounded to alpha x 2**beta;
     ``gate`` is the acceleration gate's slope (2, the ArduIMU's), ``innovation`` the
-    innovation gate's (64: at its floor from 7.2 degrees of disagreement, some 17 times
+    innovation gate's (64: at its floor from 7.0 degrees of disagreement, some 16 times
     ``sigma_deg``, and costing 3 % of the weight at three times it)."""
     density = math.hypot(noise_density, vibration_rms / math.sqrt(sample_rate / 2))
 
