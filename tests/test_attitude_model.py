@@ -14,6 +14,9 @@ from hdl.params import INTEGRAL_LIMIT_EXP, ACCEL_FILTER_SHIFT, accel_filter
 from kit import TICK, sensor_rates
 from sim import attitude, fastcore, fpmodel
 
+#: GX1 protocol: accelerometer counts per g at AccelGainScale 7000 (32 768 000 / 7000).
+G_COUNTS = 32_768_000 / 7000
+
 
 def test_bias_bits_follow_eq_10():
     f = attitude.DEFAULT_SAMPLE_RATE
@@ -262,9 +265,8 @@ def test_aided_model_is_the_pi_correction(jolt, innovation):
     rf, df = attitude.corrected_format(21, 16, 9), attitude.dt_format(18, 10)
     n, rng = 1000, np.random.default_rng(2)
     phi, theta = np.radians(6.0), np.radians(-4.0)
-    g_counts = 32_768_000 / 7000                       # GX1 protocol: counts per g
     f = np.array([np.sin(theta), -np.sin(phi) * np.cos(theta), -np.cos(phi) * np.cos(theta)])
-    accel = np.round((f + rng.normal(0, jolt, (n, 3))) * g_counts).astype(np.int64)
+    accel = np.round((f + rng.normal(0, jolt, (n, 3))) * G_COUNTS).astype(np.int64)
     bias = np.array([0.004, -0.003, 0.0])              # rad/s left after the bias summer
     corrected = np.tile(np.round(bias * 2 ** rf.frac_bits).astype(np.int64), (n, 1))
     dt = np.full(n, TICK)
@@ -272,7 +274,7 @@ def test_aided_model_is_the_pi_correction(jolt, innovation):
                         innovation=Gain(innovation, 0))
     c, _, _, w = attitude.propagate_aided(fmt, rf, df, corrected, dt, accel, gains=gains)
     ref_c, ref_w = reference_aided(corrected / 2 ** rf.frac_bits, dt / 2 ** df.frac_bits,
-                                   accel / g_counts, 4.0, 4.0, 2.0, innovation)
+                                   accel / G_COUNTS, 4.0, 4.0, 2.0, innovation)
     got, w = fpmodel.decode(fmt, c).reshape(n, 3, 3), fpmodel.decode(fmt, w)
     off = ~np.eye(3, dtype=bool)
     assert np.abs(got - ref_c)[:, off].max() < 3e-4
@@ -280,7 +282,7 @@ def test_aided_model_is_the_pi_correction(jolt, innovation):
     assert np.abs(w - ref_w).max() < 1e-3     # the filter's floor, 1/16 count, aside
     if innovation:                              # the start's error gated
         _, ungated = reference_aided(corrected / 2 ** rf.frac_bits, dt / 2 ** df.frac_bits,
-                                     accel / g_counts, 4.0, 4.0, 2.0)
+                                     accel / G_COUNTS, 4.0, 4.0, 2.0)
         assert (ungated - w).max() > 0.1
     if jolt == 0:
         assert (w[-300:] > 0.998).all()
@@ -296,7 +298,7 @@ def test_accel_filter_cuts_the_hover_vibration_as_its_transfer_function():
     filter's ``|H| = 2**-s / |1 - (1 - 2**-s) e**-jw|`` of the input's, about 1/23, within its
     floor's rounding."""
     s = ACCEL_FILTER_SHIFT
-    fs, f0, amplitude = float(attitude.DEFAULT_SAMPLE_RATE), 90.0, 0.5 * 32_768_000 / 7000
+    fs, f0, amplitude = float(attitude.DEFAULT_SAMPLE_RATE), 90.0, 0.5 * G_COUNTS
     k = np.arange(4000)
     raw = np.round(amplitude * np.sin(2 * np.pi * f0 / fs * k)).astype(int)
     state, out = 0, []
